@@ -1,0 +1,64 @@
+"""The pure dynamics core: state, parameters and one fixed step. No I/O, no clocks.
+
+`step(state, params, commands, dt_us=…)` returns the next state and the step's outputs without
+touching its inputs. `sitl.Simulation` is the stateful shell that owns time and reuses buffers.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from sitl.model import layout
+from sitl.model.batch import run_batch
+from sitl.model.dynamics import ACTUATORS, ROTOR_SPEEDS
+from sitl.model.integrators import METHODS, WORK_ROWS
+from sitl.model.params import DENSITY_REFERENCE, ModelParams
+from sitl.model.state import State, StateError
+
+__all__ = ["ACTUATORS", "ROTOR_SPEEDS", "ModelParams", "Outputs", "State", "StateError", "step"]
+
+
+class Outputs(NamedTuple):
+    """What a step yields besides the state: the truth the sensors are built on."""
+
+    specific_force: np.ndarray  # (N, 3) m/s², FRD: what an ideal accelerometer reads
+    battery_voltage: np.ndarray  # (N,) V at the terminals (0 without a battery)
+    battery_current: np.ndarray  # (N,) A
+
+
+def outputs_view(buffer: np.ndarray) -> Outputs:
+    """Named views of the kernel's (N, 5) output buffer."""
+    return Outputs(buffer[:, 0:3], buffer[:, 3], buffer[:, 4])
+
+
+def step(
+    state: State,
+    params: ModelParams,
+    commands: np.ndarray,
+    *,
+    dt_us: int,
+    kind: int = ACTUATORS,
+    substeps: int = 1,
+    method: str = "rk4",
+    wind: np.ndarray | None = None,
+    air_density: np.ndarray | None = None,
+) -> tuple[State, Outputs]:
+    """Advance `state` by `dt_us` µs under `commands` (N, C) held constant; pure.
+
+    Commands must already be finite (`sitl.Simulation` validates and counts bad ones).
+    """
+    n = state.count
+    new = state.copy()
+    wind_arr = np.zeros((1, 3)) if wind is None else np.ascontiguousarray(np.broadcast_to(wind, (n, 3)), float)
+    rho = params.column(DENSITY_REFERENCE).copy() if air_density is None else np.ascontiguousarray(
+        np.broadcast_to(air_density, (n,)), float)
+    work = np.zeros((n, WORK_ROWS, new.array.shape[1]))
+    out = np.zeros((n, 5))
+    run_batch(new.array, new.landed, np.ascontiguousarray(commands, float), kind, wind_arr, rho, params,
+               dt_us * 1e-6, substeps, METHODS[method], work, out)
+    return new, outputs_view(out)
+
+
+del layout

@@ -1,0 +1,64 @@
+"""Running the compiled step over a batch, split across CPU threads when it is large.
+
+The kernel releases the GIL, so threads run vehicles truly in parallel; every vehicle's result
+is independent of how the batch is split, so threading never changes a single bit.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+from sitl.model.integrators import step_batch
+from sitl.model.params import ModelParams
+
+PARALLEL_THRESHOLD = 256  # below this many vehicles one thread is faster than handing out work
+_pool: ThreadPoolExecutor | None = None
+
+
+def cpu_count() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _executor() -> ThreadPoolExecutor:
+    global _pool
+    if _pool is None:
+        _pool = ThreadPoolExecutor(max_workers=cpu_count(), thread_name_prefix="sitl-core")
+    return _pool
+
+
+def run_batch(
+    state: np.ndarray,
+    landed: np.ndarray,
+    commands: np.ndarray,
+    kind: int,
+    wind: np.ndarray,
+    density: np.ndarray,
+    params: ModelParams,
+    dt: float,
+    substeps: int,
+    method: int,
+    work: np.ndarray,
+    outputs: np.ndarray,
+) -> None:
+    """Advance all N vehicles by dt in place (see `integrators.step_batch` for the shapes)."""
+    n = state.shape[0]
+    workers = cpu_count()
+    if n < PARALLEL_THRESHOLD or workers == 1:
+        step_batch(state, landed, commands, kind, wind, density, params.vehicle, params.rotors, dt, substeps, method,
+                   work, outputs, 0, n)
+        return
+    bounds = np.linspace(0, n, workers + 1).astype(int)
+    futures = [
+        _executor().submit(step_batch, state, landed, commands, kind, wind, density, params.vehicle, params.rotors,
+                           dt, substeps,
+                           method, work, outputs, int(a), int(b))
+        for a, b in zip(bounds[:-1], bounds[1:])
+    ]
+    for f in futures:
+        f.result()

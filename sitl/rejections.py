@@ -1,0 +1,32 @@
+"""Counted rejections: bad input is refused with a specific reason, counted, and logged without
+flooding (first occurrence of each reason, then every 10×), never raised into a run loop."""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+
+log = logging.getLogger("sitl")
+
+
+class Rejections:
+    """Counts of refused inputs by reason, with the latest message kept for diagnostics."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self.counts: Counter[str] = Counter()
+        self.last: str = ""
+
+    def reject(self, reason: str, detail: str = "") -> None:
+        self.counts[reason] += 1
+        n = self.counts[reason]
+        self.last = f"{self.what}: {reason}" + (f" ({detail})" if detail else "")
+        if n in (1, 10, 100, 1000) or n % 10000 == 0:
+            log.warning("%s [rejected %d× so far]", self.last, n)
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def __repr__(self) -> str:
+        return f"Rejections({self.what!r}, {dict(self.counts)})"
