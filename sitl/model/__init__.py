@@ -10,14 +10,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sitl.model import layout
+from sitl.model import dynamics, layout
 from sitl.model.batch import run_batch
 from sitl.model.dynamics import ACTUATORS, ROTOR_SPEEDS
 from sitl.model.integrators import METHODS, WORK_ROWS
 from sitl.model.params import DENSITY_REFERENCE, ModelParams
 from sitl.model.state import State, StateError
 
-__all__ = ["ACTUATORS", "ROTOR_SPEEDS", "ModelParams", "Outputs", "State", "StateError", "step"]
+__all__ = [
+    "ACTUATORS", "ROTOR_SPEEDS", "ModelParams", "Outputs", "State", "StateError", "derivative_of", "step",
+]
 
 
 class Outputs(NamedTuple):
@@ -31,6 +33,33 @@ class Outputs(NamedTuple):
 def outputs_view(buffer: np.ndarray) -> Outputs:
     """Named views of the kernel's (N, 5) output buffer."""
     return Outputs(buffer[:, 0:3], buffer[:, 3], buffer[:, 4])
+
+
+def derivative_of(
+    state: State,
+    params: ModelParams,
+    rotor_speed_reference: np.ndarray,
+    *,
+    wind: np.ndarray | None = None,
+    air_density: float | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The free-flight state derivative ẏ (N, row) and specific force (N, 3) at `state`.
+
+    For analysis and cross-checks (the seeds' equations, `tools/lagrange_check.py`): ground
+    contact is not applied. Row layout: `sitl.model.layout`; the rotor-speed rows of ẏ are Ω̇.
+    """
+    n = state.count
+    refs = np.ascontiguousarray(np.broadcast_to(rotor_speed_reference, (n, state.rotor_count)), float)
+    winds = np.zeros((n, 3)) if wind is None else np.broadcast_to(wind, (n, 3)).astype(float)
+    out = np.zeros_like(state.array)
+    force = np.zeros((n, 3))
+    for i in range(n):
+        j = 0 if params.rows == 1 else i
+        rho = float(params.vehicle[j, DENSITY_REFERENCE]) if air_density is None else float(air_density)
+        sf = dynamics.derivative(state.array[i], refs[i], winds[i, 0], winds[i, 1], winds[i, 2], rho,
+                                 params.vehicle, params.rotors, j, out[i])
+        force[i] = sf[:3]
+    return out, force
 
 
 def step(
