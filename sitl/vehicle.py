@@ -301,7 +301,7 @@ def _parse(data: dict[str, Any], source: str) -> Vehicle:
     ae.finish()
 
     battery = None
-    if top.has("battery"):
+    if top.raw("battery", None) is not None:  # overrides may remove it with {"battery": None}
         bs = top.table("battery")
         cell_soc = bs.raw("cell_soc", LIPO_CELL_SOC.tolist())
         cell_voltage = bs.raw("cell_voltage", LIPO_CELL_OCV.tolist())

@@ -1,0 +1,28 @@
+"""Shared fixtures: vehicles loaded once, and a helper to build simulations airborne."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sitl
+
+SHIPPED_VEHICLES = ["iris", "x500", "crazyflie", "hexa_x"]
+
+
+@pytest.fixture(scope="session")
+def iris() -> sitl.Vehicle:
+    return sitl.load_vehicle("iris")
+
+
+def airborne(vehicle: str | sitl.Vehicle = "iris", altitude: float = 100.0, **kwargs) -> sitl.Simulation:
+    """A simulation hovering at `altitude` m above home with rotors at hover speed."""
+    overrides = kwargs.pop("overrides", None)
+    sim = sitl.Simulation(vehicle, overrides=overrides, **kwargs)
+    sim.reset(position=[0.0, 0.0, -altitude], rotor_speed=sim.vehicle.hover_speeds())
+    return sim
+
+
+def random_rotation(rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=4)
+    return q / np.linalg.norm(q)
