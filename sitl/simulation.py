@@ -13,7 +13,7 @@ import numpy as np
 
 from sitl.model import ACTUATORS, ROTOR_SPEEDS, Outputs, State, StateError, outputs_view
 from sitl.model.batch import run_batch
-from sitl.model.integrators import METHODS, WORK_ROWS
+from sitl.model.integrators import METHODS, WORK_ROWS, accept_commands
 from sitl.model.layout import row_size
 from sitl.model.params import DENSITY_REFERENCE, GROUND_DOWN, ModelParams
 from sitl.rejections import Rejections
@@ -57,6 +57,8 @@ class Simulation:
         if method not in METHODS:
             raise ValueError(f"integrator must be one of {', '.join(METHODS)}, got {method!r}")
         self.integrator = method
+        self._method = METHODS[method]
+        self._dt = self.dt_us * 1e-6
         self.params = params if params is not None else self.vehicle.params()
         rows = self.params.rows
         if rows not in (1, count):
@@ -117,19 +119,19 @@ class Simulation:
             self._accept(actuators, held, "actuator", 0.0, 1.0)
         else:
             kind, held = ROTOR_SPEEDS, self._speeds
-            self._accept(rotor_speeds, held, "rotor speed", 0.0, np.inf)
+            self._accept(rotor_speeds, held, "rotor speed", 0.0, 1e9)
         wind_arr = self._zero_wind if wind is None else self._environment(wind, (self.count, 3), "wind")
         rho = self._reference_density if air_density is None else self._environment(
             air_density, (self.count,), "air_density")
         run_batch(self.state.array, self.state.landed, held, kind, wind_arr, rho, self.params,
-                   self.dt_us * 1e-6, self.substeps, METHODS[self.integrator], self._work, self._out)
+                   self._dt, self.substeps, self._method, self._work, self._out)
         self.time_us += self.dt_us
         return self.outputs
 
     def _accept(self, value: Any, held: np.ndarray, what: str, lo: float, hi: float) -> None:
         """Copy valid rows of `value` into `held`; refuse (count, keep last) non-finite rows."""
         try:
-            array = np.asarray(value, dtype=float)
+            array = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError):
             raise CommandError(f"{what} commands must be numbers, got {value!r}") from None
         width = held.shape[1]
@@ -140,15 +142,10 @@ class Simulation:
                 f"expected {width} {what} values per vehicle for {self.vehicle.name!r} "
                 f"(shape ({width},) or {held.shape}), got shape {array.shape}"
             )
-        finite = np.isfinite(array).all(axis=1)
-        if not finite.all():
-            for i in np.flatnonzero(~finite):
+        if accept_commands(array, held, lo, hi):
+            for i in np.flatnonzero(~np.isfinite(array).all(axis=1)):
                 self.rejections.reject(f"non-finite {what} command", f"vehicle {i} at t={self.time_us} µs: "
                                        f"{array[i].tolist()}; holding the last valid command")
-            held[finite] = array[finite]
-        else:
-            held[:] = array
-        np.clip(held, lo, hi, out=held)
 
     def _environment(self, value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
         array = np.asarray(value, dtype=float)

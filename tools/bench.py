@@ -350,7 +350,8 @@ def markdown(rows: Sequence[Row], cold: Sequence[dict[str, Any]], info: dict[str
             "µs per step is the wall time of one `sim.step` call (all N vehicles); steps/s counts "
             "vehicle-steps (N × calls/s). \"vs RotorPy\" is vehicle-steps/s over RotorPy's "
             "steps/s; only the bold crazyflie row flies the same vehicle and scenario "
-            "(same params, same commanded rotor speeds, same step), the others are for scale.",
+            "(RotorPy's mass, rotor and aero constants; our config's inertia; the same commanded "
+            "rotor speeds, hover, step and RK order 4 vs RotorPy's adaptive RK45), the others are for scale.",
             "", "## First call in a fresh interpreter (`python -c ...`)", "",
             "| numba cache | import (s) | Simulation() (s) | first step (s) | second step (µs) | cache hits/misses |"
             " process wall (s) |",

@@ -28,8 +28,11 @@ def cpu_count() -> int:
 def _executor() -> ThreadPoolExecutor:
     global _pool
     if _pool is None:
-        _pool = ThreadPoolExecutor(max_workers=cpu_count(), thread_name_prefix="sitl-core")
+        _pool = ThreadPoolExecutor(max_workers=_CPUS, thread_name_prefix="sitl-core")
     return _pool
+
+
+_CPUS = cpu_count()
 
 
 def run_batch(
@@ -48,7 +51,7 @@ def run_batch(
 ) -> None:
     """Advance all N vehicles by dt in place (see `integrators.step_batch` for the shapes)."""
     n = state.shape[0]
-    workers = cpu_count()
+    workers = _CPUS
     if n < PARALLEL_THRESHOLD or workers == 1:
         step_batch(state, landed, commands, kind, wind, density, params.vehicle, params.rotors, dt, substeps, method,
                    work, outputs, 0, n)

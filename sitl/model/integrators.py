@@ -140,3 +140,23 @@ def step_batch(state, landed, commands, kind, wind, density, vp, rp, dt, substep
             state[i], landed[i], commands[i], kind, wind[w, 0], wind[w, 1], wind[w, 2], density[d],
             vp, rp, j, dt, substeps, method, work[i], outputs[i],
         )
+
+
+@njit
+def accept_commands(new, held, lo, hi):
+    """Copy each all-finite row of `new` into `held`, clipped to [lo, hi]; leave the others.
+
+    Returns how many rows were refused (a NaN or inf anywhere in the row).
+    """
+    refused = 0
+    for i in range(new.shape[0]):
+        finite = True
+        for c in range(new.shape[1]):
+            if not np.isfinite(new[i, c]):
+                finite = False
+        if not finite:
+            refused += 1
+            continue
+        for c in range(new.shape[1]):
+            held[i, c] = min(max(new[i, c], lo), hi)
+    return refused
