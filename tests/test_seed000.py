@@ -319,7 +319,9 @@ def test_seed_euler_path_equals_core_quaternion_path():
     assert np.ptp(zyx[:, 0]) > 0.2 and np.ptp(zyx[:, 1]) > 0.3 and np.ptp(zyx[:, 2]) > 0.05
     ts, seed = integrate_seed_euler(zyx[0], interpolated(times, rates), times[-1], 1e-3)
     np.testing.assert_allclose(ts, times, atol=1e-12)
-    np.testing.assert_allclose(wrap(seed + zyx), 0.0, atol=1e-4)
+    # the core's RK4 sees ω vary within each step; linear interpolation of the per-step samples
+    # costs O(dt²) (measured ≈ 3e-8 rad here), so 1e-6 rad leaves a wide margin
+    np.testing.assert_allclose(wrap(seed + zyx), 0.0, atol=1e-6)
 
 
 def test_integrate_seed_euler_time_grid():
@@ -350,6 +352,7 @@ def test_seed_euler_raises_when_pitching_through_90_degrees_analytic():
     _, q = integrate_quaternion([1.0, 0.0, 0.0, 0.0], pitch_up_rates, 3.0, 1e-3)
     assert np.all(np.isfinite(q))
     np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+    assert quaternion_to_matrix(q[-1])[0, 0] < -0.9  # over the top: the nose now points backwards
 
 
 def test_core_pitches_through_90_degrees_quaternion_fine_euler_raises():
