@@ -25,8 +25,9 @@ def _fmt(x: float) -> str:
 def _matrix(rows: np.ndarray, labels: Sequence[str], columns: Sequence[str]) -> str:
     width = max(11, *(len(c) + 1 for c in columns))
     head = " " * 8 + "".join(f"{c:>{width}}" for c in columns)
-    lines = [head] + [f"{lab:<8}" + "".join(f"{v:>{width}.5g}" for v in row) for lab, row in zip(labels, rows,
-                                                                                              strict=True)]
+    lines = [head] + [
+        f"{lab:<8}" + "".join(f"{v:>{width}.5g}" for v in row) for lab, row in zip(labels, rows, strict=True)
+    ]
     return "\n".join(lines)
 
 
@@ -47,8 +48,13 @@ def _vehicle_summary(v: Vehicle) -> dict:
         "inertia_kg_m2": v.inertia.tolist(),
         "mixer": v.mixer.name,
         "rotors": [
-            {"name": r.name, "channel": r.channel, "position_m": r.position.tolist(), "axis": r.axis.tolist(),
-             "spin": "CCW" if r.spin > 0 else "CW"}
+            {
+                "name": r.name,
+                "channel": r.channel,
+                "position_m": r.position.tolist(),
+                "axis": r.axis.tolist(),
+                "spin": "CCW" if r.spin > 0 else "CW",
+            }
             for r in v.mixer.rotors
         ],
         "hover_rotor_speed_rad_s": v.hover_speeds().tolist(),
@@ -57,9 +63,9 @@ def _vehicle_summary(v: Vehicle) -> dict:
         "thrust_to_weight": v.thrust_to_weight(),
         "effectiveness": v.effectiveness().tolist(),
         "allocation": v.allocation().tolist(),
-        "battery": None if v.battery is None else {
-            "cells": v.battery.cells, "capacity_mah": v.battery.capacity_mah,
-            "full_voltage": v.battery.full_voltage},
+        "battery": None
+        if v.battery is None
+        else {"cells": v.battery.cells, "capacity_mah": v.battery.capacity_mah, "full_voltage": v.battery.full_voltage},
     }
 
 
@@ -73,26 +79,36 @@ def vehicle_show(args: argparse.Namespace) -> int:
     print(f"  mass {v.mass:g} kg, gravity {v.gravity:g} m/s², inertia (kg m², FRD):")
     for row in v.inertia:
         print("    [" + ", ".join(f"{x:>10.6g}" for x in row) + "]")
-    print(f"  rotor: k_f {rs.thrust_coefficient:g} N/(rad/s)², k_m/k_f {rs.moment_constant:g} m, "
-          f"Ω {rs.speed_min:g}…{rs.speed_max:g} rad/s, τ up/down {rs.time_constant_up:g}/{rs.time_constant_down:g} s, "
-          f"I_r {rs.inertia:.4g} kg m²")
+    print(
+        f"  rotor: k_f {rs.thrust_coefficient:g} N/(rad/s)², k_m/k_f {rs.moment_constant:g} m, "
+        f"Ω {rs.speed_min:g}…{rs.speed_max:g} rad/s, τ up/down {rs.time_constant_up:g}/{rs.time_constant_down:g} s, "
+        f"I_r {rs.inertia:.4g} kg m²"
+    )
     c = v.command
-    curve = (f"Ω_ref = {c.offset:g} + {c.scale:g}·u rad/s" if c.curve == "linear"
-             else f"Ω_ref² ∝ (1 − {c.expo:g})·u + {c.expo:g}·u²")
+    curve = (
+        f"Ω_ref = {c.offset:g} + {c.scale:g}·u rad/s"
+        if c.curve == "linear"
+        else f"Ω_ref² ∝ (1 − {c.expo:g})·u + {c.expo:g}·u²"
+    )
     print(f"  command curve: {curve}, clipped to [{rs.speed_min:g}, {rs.speed_max:g}]")
     a = v.aero
-    print(f"  aero: k_d {a.rotor_drag:g}, k_z {a.inflow_drag:g}, k_h {a.translational_lift:g}, "
-          f"k_flap {a.flapping:g}, c_D {a.body_drag.tolist()}, density scaling {'on' if a.density_scaling else 'off'}")
+    print(
+        f"  aero: k_d {a.rotor_drag:g}, k_z {a.inflow_drag:g}, k_h {a.translational_lift:g}, "
+        f"k_flap {a.flapping:g}, c_D {a.body_drag.tolist()}, density scaling {'on' if a.density_scaling else 'off'}"
+    )
     if v.battery is not None:
         b = v.battery
-        print(f"  battery: {b.cells}S {b.capacity_mah:g} mAh, {b.full_voltage:.2f} V full, "
-              f"R {b.internal_resistance:g} Ω")
+        print(
+            f"  battery: {b.cells}S {b.capacity_mah:g} mAh, {b.full_voltage:.2f} V full, R {b.internal_resistance:g} Ω"
+        )
     print(f"  integrator {v.integrator}, {v.substeps} substep(s) per step")
     print(f"\nmixer {v.mixer.name} ({v.mixer.source}): {v.mixer.description}")
     print(f"  {'rotor':<14}{'channel':>8}{'x m':>10}{'y m':>10}{'z m':>10}  spin  axis")
     for r in v.mixer.rotors:
-        print(f"  {r.name:<14}{r.channel:>8}{r.position[0]:>10.4f}{r.position[1]:>10.4f}{r.position[2]:>10.4f}  "
-              f"{'CCW' if r.spin > 0 else 'CW ':<4}  {np.round(r.axis, 4).tolist()}")
+        print(
+            f"  {r.name:<14}{r.channel:>8}{r.position[0]:>10.4f}{r.position[1]:>10.4f}{r.position[2]:>10.4f}  "
+            f"{'CCW' if r.spin > 0 else 'CW ':<4}  {np.round(r.axis, 4).tolist()}"
+        )
     hover = v.hover_speeds()
     print("\nderived:")
     print("  hover rotor speed  " + ", ".join(_fmt(x) for x in hover) + " rad/s")
@@ -134,8 +150,10 @@ def mixer_show(args: argparse.Namespace) -> int:
     m = load_mixer(args.name, arm_length=args.arm_length)
     print(f"{m.name} ({m.source}): {m.description}")
     for r in m.rotors:
-        print(f"  {r.name:<16} ch {r.channel:>2}  pos {np.round(r.position, 5).tolist()}  "
-              f"{'CCW' if r.spin > 0 else 'CW'}  axis {np.round(r.axis, 4).tolist()}")
+        print(
+            f"  {r.name:<16} ch {r.channel:>2}  pos {np.round(r.position, 5).tolist()}  "
+            f"{'CCW' if r.spin > 0 else 'CW'}  axis {np.round(r.axis, 4).tolist()}"
+        )
     return 0
 
 
@@ -147,8 +165,10 @@ def run(args: argparse.Namespace) -> int:
     speed = None if args.speed == "max" else float(args.speed)
     if speed is not None and speed <= 0:
         raise ConfigError("--speed", "", "a positive number or 'max'", args.speed)
-    print(f"sitl: {sim.vehicle.name} on the built-in demonstration flight (take off, hold "
-          f"{args.altitude:g} m, land), {sim.dt_us} µs steps, speed {args.speed}. No autopilot attached.")
+    print(
+        f"sitl: {sim.vehicle.name} on the built-in demonstration flight (take off, hold "
+        f"{args.altitude:g} m, land), {sim.dt_us} µs steps, speed {args.speed}. No autopilot attached."
+    )
     print(f"{'t s':>7} {'alt m':>8} {'climb m/s':>10} {'Ω rad/s':>9} {'V':>7} {'A':>7} {'SoC':>6}  state")
     start = time.perf_counter()
     for s in fly(sim, duration_s=args.duration, hold_m=args.altitude):
@@ -156,12 +176,17 @@ def run(args: argparse.Namespace) -> int:
             lag = s.time_s / speed - (time.perf_counter() - start)
             if lag > 0:
                 time.sleep(lag)
-        print(f"{s.time_s:>7.2f} {s.altitude_m:>8.3f} {s.climb_rate_ms:>10.3f} {s.rotor_speed:>9.1f} "
-              f"{s.battery_voltage:>7.2f} {s.battery_current:>7.2f} {s.state_of_charge:>6.3f}  "
-              f"{'landed' if s.landed else 'flying'}", flush=True)
+        print(
+            f"{s.time_s:>7.2f} {s.altitude_m:>8.3f} {s.climb_rate_ms:>10.3f} {s.rotor_speed:>9.1f} "
+            f"{s.battery_voltage:>7.2f} {s.battery_current:>7.2f} {s.state_of_charge:>6.3f}  "
+            f"{'landed' if s.landed else 'flying'}",
+            flush=True,
+        )
     wall = time.perf_counter() - start
-    print(f"done: {sim.time_us * 1e-6:.2f} s of sim time in {wall:.2f} s of wall time "
-          f"({sim.time_us * 1e-6 / wall:.1f}× real time)")
+    print(
+        f"done: {sim.time_us * 1e-6:.2f} s of sim time in {wall:.2f} s of wall time "
+        f"({sim.time_us * 1e-6 / wall:.1f}× real time)"
+    )
     return 0
 
 
@@ -185,8 +210,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=vehicle_show)
     p = vehicle.add_parser("px4-params", help="PX4 CA_* and MPC_THR_HOVER describing the vehicle")
     p.add_argument("name")
-    p.add_argument("--format", choices=("airframe", "env", "json"), default="airframe",
-                   help="airframe: `param set-default` lines; env: PX4_PARAM_* exports; json")
+    p.add_argument(
+        "--format",
+        choices=("airframe", "env", "json"),
+        default="airframe",
+        help="airframe: `param set-default` lines; env: PX4_PARAM_* exports; json",
+    )
     p.set_defaults(func=vehicle_px4_params)
 
     mixer = sub.add_parser("mixer", help="inspect mixers").add_subparsers(dest="action")

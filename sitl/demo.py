@@ -42,8 +42,8 @@ def fly(sim: Simulation, duration_s: float = 20.0, hold_m: float = 5.0, every_s:
     n = vehicle.rotor_count
     weight = vehicle.mass * vehicle.gravity
     up = -np.array([r.axis[2] for r in vehicle.mixer.rotors])
-    steps = int(round(duration_s * 1e6 / sim.dt_us))
-    report = max(1, int(round(every_s * 1e6 / sim.dt_us)))
+    steps = round(duration_s * 1e6 / sim.dt_us)
+    report = max(1, round(every_s * 1e6 / sim.dt_us))
     for k in range(1, steps + 1):
         t = sim.time_us * 1e-6
         altitude = -float(sim.state.position[0, 2])

@@ -102,8 +102,13 @@ def load_mixer(spec: str | dict[str, Any], *, arm_length: float | None = None, s
     info.finish()
     if units == "arm":
         if arm_length is None:
-            raise ConfigError(source, "info.position_units", "'m' here, or an arm_length in the vehicle file",
-                              "arm", detail="positions are in arm lengths but the vehicle gives no arm_length")
+            raise ConfigError(
+                source,
+                "info.position_units",
+                "'m' here, or an arm_length in the vehicle file",
+                "arm",
+                detail="positions are in arm lengths but the vehicle gives no arm_length",
+            )
         scale = arm_length
     else:
         scale = 1.0

@@ -42,7 +42,8 @@ def load_named(kind: str, spec: str) -> tuple[dict[str, Any], str]:
     entry = _folder(kind) / f"{spec}.toml"
     if not entry.is_file():
         names = ", ".join(shipped_names(kind))
-        raise ConfigError(spec, "", f"a shipped {_LABELS[kind]} name ({names}) or a path to a .toml file",
-                          detail="no such name")
+        raise ConfigError(
+            spec, "", f"a shipped {_LABELS[kind]} name ({names}) or a path to a .toml file", detail="no such name"
+        )
     with importlib.resources.as_file(entry) as path:
         return read_toml(Path(path)), f"{kind}/{spec}.toml"

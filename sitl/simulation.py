@@ -121,10 +121,25 @@ class Simulation:
             kind, held = ROTOR_SPEEDS, self._speeds
             self._accept(rotor_speeds, held, "rotor speed", 0.0, 1e9)
         wind_arr = self._zero_wind if wind is None else self._environment(wind, (self.count, 3), "wind")
-        rho = self._reference_density if air_density is None else self._environment(
-            air_density, (self.count,), "air_density")
-        run_batch(self.state.array, self.state.landed, held, kind, wind_arr, rho, self.params,
-                   self._dt, self.substeps, self._method, self._work, self._out)
+        rho = (
+            self._reference_density
+            if air_density is None
+            else self._environment(air_density, (self.count,), "air_density")
+        )
+        run_batch(
+            self.state.array,
+            self.state.landed,
+            held,
+            kind,
+            wind_arr,
+            rho,
+            self.params,
+            self._dt,
+            self.substeps,
+            self._method,
+            self._work,
+            self._out,
+        )
         self.time_us += self.dt_us
         return self.outputs
 
@@ -144,8 +159,10 @@ class Simulation:
             )
         if accept_commands(array, held, lo, hi):
             for i in np.flatnonzero(~np.isfinite(array).all(axis=1)):
-                self.rejections.reject(f"non-finite {what} command", f"vehicle {i} at t={self.time_us} µs: "
-                                       f"{array[i].tolist()}; holding the last valid command")
+                self.rejections.reject(
+                    f"non-finite {what} command",
+                    f"vehicle {i} at t={self.time_us} µs: {array[i].tolist()}; holding the last valid command",
+                )
 
     def _environment(self, value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
         array = np.asarray(value, dtype=float)

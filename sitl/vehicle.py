@@ -126,8 +126,9 @@ class Vehicle:
     def command_for_speed(self, omega: np.ndarray | float) -> np.ndarray:
         """Actuator command that asks for rotor speed Ω (inverse of the command curve)."""
         c = self.command
-        return command_for_speed(omega, CURVES[c.curve], c.scale, c.offset, c.expo,
-                                 self.rotor.speed_min, self.rotor.speed_max)
+        return command_for_speed(
+            omega, CURVES[c.curve], c.scale, c.offset, c.expo, self.rotor.speed_min, self.rotor.speed_max
+        )
 
     def hover_commands(self) -> np.ndarray:
         """Per-rotor actuator command at hover."""
@@ -197,6 +198,7 @@ class Vehicle:
         r[:, P.DISC_AREA] = np.pi * rs.radius**2
         return out
 
+
 def load_vehicle(spec: str | dict[str, Any] | Vehicle, overrides: dict[str, Any] | None = None) -> Vehicle:
     """A vehicle by shipped name (`iris`), path (`./my.toml`) or dict, with optional overrides.
 
@@ -242,11 +244,16 @@ def _parse(data: dict[str, Any], source: str) -> Vehicle:
         raise body.error("inertia", "a symmetric tensor", inertia.tolist())
     eig = np.linalg.eigvalsh(inertia)
     if eig[0] <= 0.0:
-        raise body.error("inertia", "a positive-definite tensor", inertia.tolist(),
-                         detail=f"eigenvalues {eig.round(9).tolist()}")
+        raise body.error(
+            "inertia", "a positive-definite tensor", inertia.tolist(), detail=f"eigenvalues {eig.round(9).tolist()}"
+        )
     if eig[0] + eig[1] < eig[2] * (1 - 1e-9):
-        raise body.error("inertia", "principal moments obeying the triangle inequality", inertia.tolist(),
-                         detail="no rigid body has these moments")
+        raise body.error(
+            "inertia",
+            "principal moments obeying the triangle inequality",
+            inertia.tolist(),
+            detail="no rigid body has these moments",
+        )
 
     rs = top.table("rotor")
     rotor_mass = rs.number("mass", 0.0, min=0.0)
@@ -325,16 +332,29 @@ def _parse(data: dict[str, Any], source: str) -> Vehicle:
     sim.finish()
     top.finish()
     return Vehicle(
-        name=name, description=description, source=source, mass=mass, inertia=inertia, gravity=gravity,
-        mixer=mixer, rotor=rotor, command=command, aero=aero, battery=battery,
-        integrator=integrator, substeps=substeps, raw=dict(data),
+        name=name,
+        description=description,
+        source=source,
+        mass=mass,
+        inertia=inertia,
+        gravity=gravity,
+        mixer=mixer,
+        rotor=rotor,
+        command=command,
+        aero=aero,
+        battery=battery,
+        integrator=integrator,
+        substeps=substeps,
+        raw=dict(data),
     )
 
 
 def _battery_table(section: Section, soc: Any, volts: Any) -> tuple[np.ndarray, np.ndarray]:
     def numbers(name: str, value: Any) -> np.ndarray:
-        if not isinstance(value, list) or len(value) < 2 or any(
-            isinstance(v, bool) or not isinstance(v, (int, float)) for v in value
+        if (
+            not isinstance(value, list)
+            or len(value) < 2
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)
         ):
             raise section.error(name, "a list of at least 2 numbers", value)
         return np.array(value, dtype=float)
@@ -350,4 +370,3 @@ def _battery_table(section: Section, soc: Any, volts: Any) -> tuple[np.ndarray, 
     if np.any(v <= 0) or np.any(np.diff(v) < 0):
         raise section.error("cell_voltage", "positive, non-decreasing voltages", volts)
     return s, v
-

@@ -76,27 +76,38 @@ def test_wheel_ships_the_data_and_finds_it_by_name(tmp_path: Path) -> None:
     """`pip install .` puts configs/ and mixers/ in the wheel; an installed `sitl` finds them from anywhere."""
     built = subprocess.run(
         [sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "--no-build-isolation", "-w", str(tmp_path)],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert built.returncode == 0, built.stderr[-2000:]
     wheel = next(tmp_path.glob("mavsitl-*.whl"))
     names = zipfile.ZipFile(wheel).namelist()
-    for data in ("sitl/configs/iris.toml", "sitl/configs/hexa_x.toml", "sitl/mixers/quad_x.toml",
-                 "sitl/mixers/octo_x.toml"):
+    for data in (
+        "sitl/configs/iris.toml",
+        "sitl/configs/hexa_x.toml",
+        "sitl/mixers/quad_x.toml",
+        "sitl/mixers/octo_x.toml",
+    ):
         assert data in names
     env_dir = tmp_path / "venv"
     venv.EnvBuilder(system_site_packages=True, with_pip=False).create(env_dir)
     python = env_dir / "bin" / "python"
     installed = subprocess.run(
         [sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps", "--no-index", str(wheel)],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert installed.returncode == 0, installed.stderr[-2000:]
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     probe = subprocess.run(
         [str(python), "-c", "import sitl, sys; v = sitl.load_vehicle('x500'); print(v.source, sitl.__file__)"],
-        capture_output=True, text=True, timeout=300, cwd=elsewhere,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=elsewhere,
     )
     assert probe.returncode == 0, probe.stderr
     assert str(env_dir) in probe.stdout  # the installed copy, not the source tree

@@ -43,8 +43,7 @@ def test_hover_equilibrium(name: str) -> None:
     ydot, specific_force = derivative_of(state, vehicle.params(), vehicle.hover_speeds())
     np.testing.assert_allclose(ydot[0, layout.VELOCITY : layout.VELOCITY + 3], 0.0, atol=1e-12)
     np.testing.assert_allclose(ydot[0, layout.BODY_RATE : layout.BODY_RATE + 3], 0.0, atol=1e-10)
-    np.testing.assert_allclose(ydot[0, layout.ROTOR_SPEED : layout.ROTOR_SPEED + vehicle.rotor_count], 0.0,
-                               atol=1e-9)
+    np.testing.assert_allclose(ydot[0, layout.ROTOR_SPEED : layout.ROTOR_SPEED + vehicle.rotor_count], 0.0, atol=1e-9)
     np.testing.assert_allclose(specific_force[0], [0.0, 0.0, -vehicle.gravity], atol=1e-12)
     # and stepping with the hover *actuator* command holds the vehicle still
     sim = airborne(vehicle, 10.0)
@@ -95,8 +94,7 @@ def _energy_and_momentum(sim: sitl.Simulation) -> tuple[float, np.ndarray]:
 def test_torque_free_tumbling_conserves_energy_and_momentum() -> None:
     """Products of inertia, no torque: ½ωᵀIω and R I ω are invariants (10 s at 1 kHz RK4)."""
     inertia = [[0.031, 0.0012, -0.0023], [0.0012, 0.036, 0.0016], [-0.0023, 0.0016, 0.055]]
-    sim = sitl.Simulation("iris", dt_us=1000, overrides={"body.inertia": inertia, "body.gravity": 0.0,
-                                                         **NO_BATTERY})
+    sim = sitl.Simulation("iris", dt_us=1000, overrides={"body.inertia": inertia, "body.gravity": 0.0, **NO_BATTERY})
     sim.reset(position=[0.0, 0.0, -10.0], body_rate=[2.0, -1.0, 3.0])
     e0, h0 = _energy_and_momentum(sim)
     for _ in range(10_000):
@@ -112,8 +110,7 @@ def _manoeuvre(dt_us: int, method: str = "rk4", duration_us: int = 1_000_000) ->
     """An airborne manoeuvre with smooth inputs: rotors ramp monotonically to unequal speeds."""
     sim = sitl.Simulation("iris", dt_us=dt_us, integrator=method)
     hover = sim.vehicle.hover_speeds()
-    sim.reset(position=[0.0, 0.0, -100.0], velocity=[1.0, -0.5, 0.2], body_rate=[0.3, -0.2, 0.1],
-              rotor_speed=hover)
+    sim.reset(position=[0.0, 0.0, -100.0], velocity=[1.0, -0.5, 0.2], body_rate=[0.3, -0.2, 0.1], rotor_speed=hover)
     command = hover + np.array([40.0, -25.0, 30.0, -35.0])
     for _ in range(duration_us // dt_us):
         sim.step(rotor_speeds=command)
@@ -182,6 +179,7 @@ def test_same_inputs_same_bits() -> None:
 
 # --- rotor gyroscopic and reaction torques (seed 001) ---
 
+
 def _omega_dot(vehicle: sitl.Vehicle, state: State, reference: np.ndarray) -> np.ndarray:
     ydot, _ = derivative_of(state, vehicle.params(), reference)
     return ydot[0, layout.BODY_RATE : layout.BODY_RATE + 3]
@@ -217,6 +215,7 @@ def test_reaction_torque_of_a_spinning_up_rotor() -> None:
 
 
 # --- aerodynamics, each term against a hand calculation ---
+
 
 def _accelerations(overrides: dict, **state_kwargs) -> tuple[np.ndarray, np.ndarray]:
     vehicle = sitl.load_vehicle("iris", {**NO_BATTERY, "aero.rotor_drag": 0.0, **overrides})
@@ -278,8 +277,9 @@ def test_body_drag_is_quadratic_in_air_speed() -> None:
 
 def test_aero_terms_switch_off_by_name() -> None:
     on = _accelerations({"aero.rotor_drag": 1e-4}, velocity=[2.0, 0, 0], rotor_speed=OMEGA)
-    off = _accelerations({"aero.rotor_drag": 1e-4, "aero.disable": ["rotor_drag"]}, velocity=[2.0, 0, 0],
-                         rotor_speed=OMEGA)
+    off = _accelerations(
+        {"aero.rotor_drag": 1e-4, "aero.disable": ["rotor_drag"]}, velocity=[2.0, 0, 0], rotor_speed=OMEGA
+    )
     assert on[0][0] < off[0][0]
     np.testing.assert_allclose(off[0][0], 0.0, atol=1e-15)
 
@@ -294,6 +294,7 @@ def test_thrust_scales_with_density_when_enabled() -> None:
 
 
 # --- ground contact ---
+
 
 def test_rests_on_the_ground_without_sinking_or_jitter(iris: sitl.Vehicle) -> None:
     sim = sitl.Simulation(iris)
@@ -336,6 +337,7 @@ def test_lands_without_bounce_and_levels_keeping_heading(iris: sitl.Vehicle) -> 
 
 
 # --- bad input never reaches the state ---
+
 
 def test_non_finite_commands_are_refused_counted_and_held(iris: sitl.Vehicle) -> None:
     sim = airborne(iris, 50.0)
@@ -392,6 +394,7 @@ def test_a_vehicle_below_the_ground_starts_on_it() -> None:
 
 
 # --- battery ---
+
 
 def test_battery_drains_by_current_over_capacity(iris: sitl.Vehicle) -> None:
     sim = airborne(iris, 50.0)

@@ -52,22 +52,26 @@ def angular_acceleration_as_printed(Ix, Iy, Iz, Ixz, omega, moment) -> np.ndarra
     wx, wy, wz = omega
     mx, my, _mz = moment
     K = Ix * Iz - Ixz**2
-    return np.array([
-        (Iz * mx + Ixz * my + (Ix - Iy + Iz) * Ixz * wx * wy + (Iy * Iz - Iz**2 - Ixz**2) * wy * wz) / K,
-        (my - (Ix - Iz) * wx * wz - Ixz * (wx**2 - wz**2)) / Iy,
-        (Ixz * mx + Ix * my + (Ix**2 - Iy * Ix + Ixz**2) * wx * wy + (Iy - Ix - Iz) * Ixz * wy * wz) / K,
-    ])
+    return np.array(
+        [
+            (Iz * mx + Ixz * my + (Ix - Iy + Iz) * Ixz * wx * wy + (Iy * Iz - Iz**2 - Ixz**2) * wy * wz) / K,
+            (my - (Ix - Iz) * wx * wz - Ixz * (wx**2 - wz**2)) / Iy,
+            (Ixz * mx + Ix * my + (Ix**2 - Iy * Ix + Ixz**2) * wx * wy + (Iy - Ix - Iz) * Ixz * wy * wz) / K,
+        ]
+    )
 
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     aw, ax, ay, az = a
     bw, bx, by, bz = b
-    return np.array([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ])
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
 
 
 def integrate_quaternion(q0: np.ndarray, rates_fn, t_end: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -98,11 +102,13 @@ def wrap(a: np.ndarray) -> np.ndarray:
 
 def smooth_rates(t: float) -> np.ndarray:
     """A non-trivial analytic FRD body rate ω(t), rad/s."""
-    return 0.4 * np.array([
-        0.6 * np.sin(1.1 * t) + 0.3,
-        0.4 * np.cos(0.8 * t) - 0.1,
-        0.5 * np.sin(0.5 * t + 0.4) + 0.2,
-    ])
+    return 0.4 * np.array(
+        [
+            0.6 * np.sin(1.1 * t) + 0.3,
+            0.4 * np.cos(0.8 * t) - 0.1,
+            0.5 * np.sin(0.5 * t + 0.4) + 0.2,
+        ]
+    )
 
 
 def interpolated(times: np.ndarray, rates: np.ndarray):
@@ -174,8 +180,9 @@ def test_seed_eq2_as_printed_does_not_match_the_typo_matters():
         # the ω̇z row is off by I_x (M_y − M_z) / K, the ω̇x row by I_xz (M_y − M_z) / K
         K = Ix * Iz - Ixz**2
         np.testing.assert_allclose(printed[2] - expected[2], Ix * (moment[1] - moment[2]) / K, rtol=1e-9)
-        np.testing.assert_allclose(printed[0] - expected[0], Ixz * (moment[1] - moment[2]) / K,
-                                   rtol=1e-6, atol=1e-9 * np.max(np.abs(expected)))
+        np.testing.assert_allclose(
+            printed[0] - expected[0], Ixz * (moment[1] - moment[2]) / K, rtol=1e-6, atol=1e-9 * np.max(np.abs(expected))
+        )
         assert printed[1] == pytest.approx(expected[1], rel=1e-12, abs=1e-12)  # ω̇y is right
 
 
@@ -222,8 +229,11 @@ def test_kinematics_matrix_is_eq4_with_active_rotations():
     for _ in range(50):
         phi, theta, psi = rng.uniform(-np.pi, np.pi, 3)
         rates = rng.normal(size=3)
-        eq4 = (rx(phi) @ [rates[0], 0, 0] + rx(phi) @ ry(theta) @ [0, rates[1], 0]
-               + rx(phi) @ ry(theta) @ rz(psi) @ [0, 0, rates[2]])
+        eq4 = (
+            rx(phi) @ [rates[0], 0, 0]
+            + rx(phi) @ ry(theta) @ [0, rates[1], 0]
+            + rx(phi) @ ry(theta) @ rz(psi) @ [0, 0, rates[2]]
+        )
         np.testing.assert_allclose(euler_kinematics_matrix(phi, theta) @ rates, eq4, atol=1e-14)
 
 
@@ -239,11 +249,14 @@ def test_inverse_determinant_and_adjugate():
     np.testing.assert_allclose(np.linalg.det(R), np.cos(theta), atol=1e-14)  # eq. 13
     np.testing.assert_allclose(Rinv, np.linalg.inv(R), rtol=1e-12, atol=1e-12)
     sf, cf, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
-    adjugate = np.stack([  # eq. 14, as printed
-        np.stack([ct, sf * st, -cf * st], -1),
-        np.stack([np.zeros_like(ct), ct * cf, ct * sf], -1),
-        np.stack([np.zeros_like(ct), -sf, cf], -1),
-    ], -2)
+    adjugate = np.stack(
+        [  # eq. 14, as printed
+            np.stack([ct, sf * st, -cf * st], -1),
+            np.stack([np.zeros_like(ct), ct * cf, ct * sf], -1),
+            np.stack([np.zeros_like(ct), -sf, cf], -1),
+        ],
+        -2,
+    )
     np.testing.assert_allclose(Rinv * ct[:, None, None], adjugate, atol=1e-14)  # eq. 17
 
 
@@ -300,8 +313,9 @@ def test_seed_euler_path_equals_negated_zyx_of_quaternion_path_analytic_rates():
     assert min(np.ptp(zyx[:, 0]), np.ptp(zyx[:, 1]), np.ptp(zyx[:, 2])) > 0.4  # … but really turns
     np.testing.assert_allclose(wrap(seed + zyx), 0.0, atol=1e-6)  # seed angles = −ZYX angles
     # and the rotation matrices agree (no angle-wrapping ambiguity)
-    np.testing.assert_allclose(quaternion_to_matrix(euler_to_quaternion(-seed)), quaternion_to_matrix(q[::10]),
-                               atol=1e-6)
+    np.testing.assert_allclose(
+        quaternion_to_matrix(euler_to_quaternion(-seed)), quaternion_to_matrix(q[::10]), atol=1e-6
+    )
 
 
 def test_seed_euler_path_equals_core_quaternion_path():

@@ -26,8 +26,7 @@ def test_every_shipped_vehicle_loads_and_can_hover(name: str) -> None:
     assert v.thrust_to_weight() > 1.5
     assert np.all((v.hover_commands() > 0.05) & (v.hover_commands() < 0.95))
     # the allocation holds the hover wrench exactly
-    np.testing.assert_allclose(v.effectiveness() @ v.hover_thrusts(), [0, 0, -v.mass * v.gravity, 0, 0, 0],
-                               atol=1e-12)
+    np.testing.assert_allclose(v.effectiveness() @ v.hover_thrusts(), [0, 0, -v.mass * v.gravity, 0, 0, 0], atol=1e-12)
 
 
 def test_iris_matches_px4_none_iris_geometry_and_order() -> None:
@@ -107,8 +106,10 @@ BAD = [
     ({"body.inertia": [[1, 0.5, 0], [0, 1, 0], [0, 0, 1]]}, "expected a symmetric tensor"),
     ({"body.inertia": [[1, 0, 0], [0, 1, 0], [0, 0, 3]]}, "triangle inequality"),
     ({"body.inertia": [[1, 0, 0], [0, -1, 0], [0, 0, 1]]}, "positive-definite"),
-    ({"rotor.thrust_coefficent": 1e-6}, "rotor.thrust_coefficent: expected a known key (unknown key; did you mean "
-                                        "'thrust_coefficient'?)"),
+    (
+        {"rotor.thrust_coefficent": 1e-6},
+        "rotor.thrust_coefficent: expected a known key (unknown key; did you mean 'thrust_coefficient'?)",
+    ),
     ({"rotor.speed_max": float("nan")}, "rotor.speed_max: expected a finite number > 0, got nan"),
     ({"rotor.time_constant_up": 0}, "rotor.time_constant_up: expected a number > 0, got 0"),
     ({"rotor.speed_min": 2000.0}, "rotor.speed_max: expected a number > speed_min (2000)"),
@@ -141,8 +142,7 @@ def test_bad_mixer_data() -> None:
     with pytest.raises(sitl.ConfigError, match="each channel to drive one rotor"):
         sitl.load_mixer({"info": {"name": "dup"}, "rotors": rotors}, arm_length=0.2)
     with pytest.raises(sitl.ConfigError, match=r"rotors\[0\].direction: expected one of 'CCW', 'CW', got 'cw'"):
-        sitl.load_mixer({"info": {"name": "x"}, "rotors": [{"position": [1, 0, 0], "direction": "cw"}]},
-                        arm_length=1.0)
+        sitl.load_mixer({"info": {"name": "x"}, "rotors": [{"position": [1, 0, 0], "direction": "cw"}]}, arm_length=1.0)
 
 
 def test_syntax_errors_name_the_file_and_line(tmp_path: Path) -> None:

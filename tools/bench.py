@@ -130,8 +130,9 @@ def perturbed(center: np.ndarray, count: int | None, seed: int = 0) -> np.ndarra
 
 
 # --- timing ----------------------------------------------------------------------------------
-def timed(run: Callable[[int], tuple[float, bool]], seconds: float, repeats: int,
-          min_steps: int = 20) -> tuple[float, int, list[float], bool]:
+def timed(
+    run: Callable[[int], tuple[float, bool]], seconds: float, repeats: int, min_steps: int = 20
+) -> tuple[float, int, list[float], bool]:
     """Best seconds per step of `run(n) -> (elapsed, airborne)` over `repeats` loops of ≥ `seconds`.
 
     `run(n)` must do n steps and return only the time spent stepping. A short calibration
@@ -152,8 +153,9 @@ def timed(run: Callable[[int], tuple[float, bool]], seconds: float, repeats: int
     return min(walls) / steps, steps, walls, airborne
 
 
-def ours_runner(sim: Simulation, frames: np.ndarray, reset: dict[str, Any], kind: str
-                ) -> Callable[[int], tuple[float, bool]]:
+def ours_runner(
+    sim: Simulation, frames: np.ndarray, reset: dict[str, Any], kind: str
+) -> Callable[[int], tuple[float, bool]]:
     """A `run(n)` stepping `sim` n times through `frames`, reset (untimed) every SEGMENT steps."""
     sequences: dict[int, list[np.ndarray]] = {}
 
@@ -204,8 +206,18 @@ def make_sim(vehicle: str, count: int, **kw: Any) -> tuple[Simulation, str]:
         return Simulation(vehicle, count=count, overrides={"body.inertia": inertia.tolist()}, **kw), note
 
 
-def bench_ours(case: str, vehicle: str, count: int, *, integrator: str = "rk4", substeps: int = 1,
-               kind: str = "actuators", seconds: float, repeats: int, batch: bool) -> Row:
+def bench_ours(
+    case: str,
+    vehicle: str,
+    count: int,
+    *,
+    integrator: str = "rk4",
+    substeps: int = 1,
+    kind: str = "actuators",
+    seconds: float,
+    repeats: int,
+    batch: bool,
+) -> Row:
     sim, config_note = make_sim(vehicle, count, dt_us=DT_US, substeps=substeps, integrator=integrator)
     hover_speed = sim.vehicle.hover_speeds()
     center = sim.vehicle.hover_commands() if kind == "actuators" else hover_speed
@@ -214,8 +226,16 @@ def bench_ours(case: str, vehicle: str, count: int, *, integrator: str = "rk4", 
     run = ours_runner(sim, frames, reset, kind)
     run(PERIOD)  # warm-up: numba cache load (or compile), thread pool start, caches
     per_call, steps, walls, airborne = timed(run, seconds, repeats)
-    row = Row(case=case, count=count, calls_per_s=1.0 / per_call, vehicle_steps_per_s=count / per_call,
-              us_per_call=per_call * 1e6, steps_timed=steps, repeats_s=walls, airborne=airborne)
+    row = Row(
+        case=case,
+        count=count,
+        calls_per_s=1.0 / per_call,
+        vehicle_steps_per_s=count / per_call,
+        us_per_call=per_call * 1e6,
+        steps_timed=steps,
+        repeats_s=walls,
+        airborne=airborne,
+    )
     notes = [config_note] if config_note else []
     if not airborne:
         notes.append("vehicle left hover (landed or non-finite) during the run")
@@ -225,8 +245,9 @@ def bench_ours(case: str, vehicle: str, count: int, *, integrator: str = "rk4", 
 
 # --- RotorPy ---------------------------------------------------------------------------------
 def bench_rotorpy(seconds: float, repeats: int) -> Row:
-    row = Row(case="RotorPy Multirotor.step (crazyflie, aero, RK45)", count=1, ours=False,
-              same_scenario_as_rotorpy=True)
+    row = Row(
+        case="RotorPy Multirotor.step (crazyflie, aero, RK45)", count=1, ours=False, same_scenario_as_rotorpy=True
+    )
     try:
         from rotorpy.vehicles.crazyflie_params import quad_params
         from rotorpy.vehicles.multirotor import Multirotor
@@ -235,10 +256,18 @@ def bench_rotorpy(seconds: float, repeats: int) -> Row:
         return row
     try:
         # RotorPy hovers on k_eta Ω² = m g / 4 (g = 9.81 there).
-        hover = np.full(quad_params["num_rotors"],
-                        np.sqrt(quad_params["mass"] * 9.81 / quad_params["num_rotors"] / quad_params["k_eta"]))
-        initial = {"x": np.array([0.0, 0.0, ALTITUDE]), "v": np.zeros(3), "q": np.array([0.0, 0.0, 0.0, 1.0]),
-                   "w": np.zeros(3), "wind": np.zeros(3), "rotor_speeds": hover.copy()}
+        hover = np.full(
+            quad_params["num_rotors"],
+            np.sqrt(quad_params["mass"] * 9.81 / quad_params["num_rotors"] / quad_params["k_eta"]),
+        )
+        initial = {
+            "x": np.array([0.0, 0.0, ALTITUDE]),
+            "v": np.zeros(3),
+            "q": np.array([0.0, 0.0, 0.0, 1.0]),
+            "w": np.zeros(3),
+            "wind": np.zeros(3),
+            "rotor_speeds": hover.copy(),
+        }
         vehicle = Multirotor(quad_params, initial_state=initial, control_abstraction="cmd_motor_speeds", aero=True)
         frames = perturbed(hover, None)
         controls = [{"cmd_motor_speeds": frames[k]} for k in range(PERIOD)]
@@ -299,8 +328,9 @@ def cold_start(label: str, env_extra: dict[str, str]) -> dict[str, Any]:
     env.update(env_extra)
     env["PYTHONPATH"] = os.pathsep.join(p for p in (str(REPO), env.get("PYTHONPATH", "")) if p)
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-c", COLD_SCRIPT], capture_output=True, text=True, env=env,
-                          cwd=str(REPO), timeout=900)
+    proc = subprocess.run(
+        [sys.executable, "-c", COLD_SCRIPT], capture_output=True, text=True, env=env, cwd=str(REPO), timeout=900
+    )
     wall = time.perf_counter() - t0
     result: dict[str, Any] = {"label": label, "process_wall_s": wall, "returncode": proc.returncode}
     if proc.returncode == 0:
@@ -327,14 +357,22 @@ def fmt_us(x: float | None) -> str:
 def markdown(rows: Sequence[Row], cold: Sequence[dict[str, Any]], info: dict[str, Any], args: Any) -> str:
     out = ["## Machine", ""]
     out.append(f"- CPU: {info['cpu']} ({info['cores_logical']} logical cores, {info['cores_usable']} usable)")
-    out.append(f"- Python {info['python']} ({info['implementation']}), numpy {info['numpy']}, numba {info['numba']}, "
-               f"scipy {info['scipy']}, rotorpy {info['rotorpy'] or 'not installed'}")
+    out.append(
+        f"- Python {info['python']} ({info['implementation']}), numpy {info['numpy']}, numba {info['numba']}, "
+        f"scipy {info['scipy']}, rotorpy {info['rotorpy'] or 'not installed'}"
+    )
     out.append(f"- {info['platform']}")
-    out.append(f"- dt {DT_US} µs; best of {args.repeats} repeats of ≥ {args.seconds:g} s each"
-               + (" (--quick)" if args.quick else ""))
-    out += ["", "## Step throughput", "",
-            "| case | N | steps/s (vehicle-steps/s) | µs per step | vs RotorPy |",
-            "|---|---:|---:|---:|---:|"]
+    out.append(
+        f"- dt {DT_US} µs; best of {args.repeats} repeats of ≥ {args.seconds:g} s each"
+        + (" (--quick)" if args.quick else "")
+    )
+    out += [
+        "",
+        "## Step throughput",
+        "",
+        "| case | N | steps/s (vehicle-steps/s) | µs per step | vs RotorPy |",
+        "|---|---:|---:|---:|---:|",
+    ]
     for r in rows:
         if r.vehicle_steps_per_s is None:
             out.append(f"| {r.case}: {r.note} | {r.count:,} | — | — | — |")
@@ -346,34 +384,44 @@ def markdown(rows: Sequence[Row], cold: Sequence[dict[str, Any]], info: dict[str
             vs = "1.0×"
         case = r.case + (f" ⚠ {r.note}" if r.note else "")
         out.append(f"| {case} | {r.count:,} | {fmt_rate(r.vehicle_steps_per_s)} | {fmt_us(r.us_per_call)} | {vs} |")
-    out += ["",
-            "µs per step is the wall time of one `sim.step` call (all N vehicles); steps/s counts "
-            "vehicle-steps (N × calls/s). \"vs RotorPy\" is vehicle-steps/s over RotorPy's "
-            "steps/s; only the bold crazyflie row flies the same vehicle and scenario "
-            "(RotorPy's mass, rotor and aero constants; our config's inertia; the same commanded "
-            "rotor speeds, hover, step and RK order 4 vs RotorPy's adaptive RK45), the others are for scale.",
-            "", "## First call in a fresh interpreter (`python -c ...`)", "",
-            "| numba cache | import (s) | Simulation() (s) | first step (s) | second step (µs) | cache hits/misses |"
-            " process wall (s) |",
-            "|---|---:|---:|---:|---:|---:|---:|"]
+    out += [
+        "",
+        "µs per step is the wall time of one `sim.step` call (all N vehicles); steps/s counts "
+        'vehicle-steps (N × calls/s). "vs RotorPy" is vehicle-steps/s over RotorPy\'s '
+        "steps/s; only the bold crazyflie row flies the same vehicle and scenario "
+        "(RotorPy's mass, rotor and aero constants; our config's inertia; the same commanded "
+        "rotor speeds, hover, step and RK order 4 vs RotorPy's adaptive RK45), the others are for scale.",
+        "",
+        "## First call in a fresh interpreter (`python -c ...`)",
+        "",
+        "| numba cache | import (s) | Simulation() (s) | first step (s) | second step (µs) | cache hits/misses |"
+        " process wall (s) |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     for c in cold:
         if "error" in c:
-            out.append(f"| {c['label']} | failed: {c['error'].splitlines()[-1] if c['error'] else '?'} "
-                       f"| | | | | {c['process_wall_s']:.2f} |")
+            out.append(
+                f"| {c['label']} | failed: {c['error'].splitlines()[-1] if c['error'] else '?'} "
+                f"| | | | | {c['process_wall_s']:.2f} |"
+            )
             continue
-        out.append(f"| {c['label']} | {c['import_s']:.3f} | {c['construct_s']:.3f} | {c['first_step_s']:.3f} | "
-                   f"{c['second_step_s'] * 1e6:,.1f} | {c['cache_hits']}/{c['cache_misses']} | "
-                   f"{c['process_wall_s']:.2f} |")
+        out.append(
+            f"| {c['label']} | {c['import_s']:.3f} | {c['construct_s']:.3f} | {c['first_step_s']:.3f} | "
+            f"{c['second_step_s'] * 1e6:,.1f} | {c['cache_hits']}/{c['cache_misses']} | "
+            f"{c['process_wall_s']:.2f} |"
+        )
     return "\n".join(out)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--quick", action="store_true", help="short loops for a CI smoke run")
     parser.add_argument("--json", metavar="PATH", help="also write the results to PATH as JSON")
-    parser.add_argument("--seconds", type=float, default=None,
-                        help="minimum wall time per repeat (default 1, quick 0.1)")
+    parser.add_argument(
+        "--seconds", type=float, default=None, help="minimum wall time per repeat (default 1, quick 0.1)"
+    )
     parser.add_argument("--repeats", type=int, default=3, help="timed repeats per case; the best is reported")
     args = parser.parse_args(argv)
     if args.seconds is None:
@@ -394,14 +442,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     cases: list[tuple[str, dict[str, Any]]] = [
         ("iris RK4", {"vehicle": "iris", "count": 1, "batch": False}),
-        ("iris semi-implicit Euler", {"vehicle": "iris", "count": 1, "batch": False,
-                                      "integrator": "semi-implicit-euler"}),
+        (
+            "iris semi-implicit Euler",
+            {"vehicle": "iris", "count": 1, "batch": False, "integrator": "semi-implicit-euler"},
+        ),
         ("iris RK4, 4 substeps", {"vehicle": "iris", "count": 1, "batch": False, "substeps": 4}),
     ]
-    cases += [("iris RK4 batch, (N, C) commands", {"vehicle": "iris", "count": n, "batch": True})
-              for n in BATCH_SIZES]
-    cases.append(("crazyflie RK4, rotor-speed commands (ours)",
-                  {"vehicle": "crazyflie", "count": 1, "batch": False, "kind": "rotor_speeds"}))
+    cases += [("iris RK4 batch, (N, C) commands", {"vehicle": "iris", "count": n, "batch": True}) for n in BATCH_SIZES]
+    cases.append(
+        (
+            "crazyflie RK4, rotor-speed commands (ours)",
+            {"vehicle": "crazyflie", "count": 1, "batch": False, "kind": "rotor_speeds"},
+        )
+    )
 
     rows: list[Row] = []
     for case, kw in cases:
@@ -429,9 +482,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json:
         payload = {
             "machine": info,
-            "settings": {"dt_us": DT_US, "seconds": seconds, "repeats": repeats, "quick": args.quick,
-                         "perturbation": AMPLITUDE, "period_steps": PERIOD, "reset_every_steps": SEGMENT,
-                         "altitude_m": ALTITUDE},
+            "settings": {
+                "dt_us": DT_US,
+                "seconds": seconds,
+                "repeats": repeats,
+                "quick": args.quick,
+                "perturbation": AMPLITUDE,
+                "period_steps": PERIOD,
+                "reset_every_steps": SEGMENT,
+                "altitude_m": ALTITUDE,
+            },
             "warmup_s": warm_s,
             "rows": [asdict(r) for r in rows],
             "cold_start": cold,

@@ -257,8 +257,19 @@ def model_parameters(v: sitl.Vehicle) -> list[float]:
     """The symbolic model's parameter values, read from the vehicle definition (not `params()`)."""
     J = v.inertia
     k_f = v.rotor.thrust_coefficient
-    values = [v.mass, v.gravity, J[0, 0], J[0, 1], J[0, 2], J[1, 1], J[1, 2], J[2, 2],
-              k_f, k_f * v.rotor.moment_constant, v.rotor.inertia]
+    values = [
+        v.mass,
+        v.gravity,
+        J[0, 0],
+        J[0, 1],
+        J[0, 2],
+        J[1, 1],
+        J[1, 2],
+        J[2, 2],
+        k_f,
+        k_f * v.rotor.moment_constant,
+        v.rotor.inertia,
+    ]
     for rotor in v.mixer.rotors:
         values += [*map(float, rotor.position), *map(float, rotor.axis)]
     values += [float(rotor.spin) for rotor in v.mixer.rotors]
@@ -295,11 +306,13 @@ def compare(
         params = core_params_hook(params) or params
 
     rng = np.random.default_rng(seed)
-    eta = np.column_stack([
-        rng.uniform(-np.pi, np.pi, samples),
-        rng.uniform(-1.2, 1.2, samples),  # |θ| ≤ 69°, away from the Euler singularity
-        rng.uniform(-np.pi, np.pi, samples),
-    ])
+    eta = np.column_stack(
+        [
+            rng.uniform(-np.pi, np.pi, samples),
+            rng.uniform(-1.2, 1.2, samples),  # |θ| ≤ 69°, away from the Euler singularity
+            rng.uniform(-np.pi, np.pi, samples),
+        ]
+    )
     body_rate = rng.uniform(-3.0, 3.0, (samples, 3))
     velocity = rng.uniform(-10.0, 10.0, (samples, 3))
     position = np.column_stack([rng.uniform(-50, 50, (samples, 2)), rng.uniform(-100, -5, samples)])
@@ -307,8 +320,15 @@ def compare(
     speed = rng.uniform(lo + 0.2 * (hi - lo), 0.95 * hi, (samples, n))
     reference = rng.uniform(lo + 0.1 * (hi - lo), hi, (samples, n))  # ≠ speed: Ω̇ ≠ 0, up and down
 
-    state = sitl.State.initial(samples, n, position=position, velocity=velocity,
-                               attitude=sitl.euler_to_quaternion(eta), body_rate=body_rate, rotor_speed=speed)
+    state = sitl.State.initial(
+        samples,
+        n,
+        position=position,
+        velocity=velocity,
+        attitude=sitl.euler_to_quaternion(eta),
+        body_rate=body_rate,
+        rotor_speed=speed,
+    )
     ydot, _ = derivative_of(state, params, reference)
     core = {
         QUANTITIES[0]: ydot[:, layout.VELOCITY : layout.VELOCITY + 3],
@@ -356,8 +376,15 @@ def check(
     torque_map: str = "transpose",
 ) -> float:
     """Max relative error between the Lagrangian model and the core over `samples` random states."""
-    errors = compare(samples, seed, vehicle=vehicle, geometry=geometry, vehicle_overrides=vehicle_overrides,
-                     core_params_hook=core_params_hook, torque_map=torque_map)
+    errors = compare(
+        samples,
+        seed,
+        vehicle=vehicle,
+        geometry=geometry,
+        vehicle_overrides=vehicle_overrides,
+        core_params_hook=core_params_hook,
+        torque_map=torque_map,
+    )
     return max(rel for _, rel in errors.values())
 
 
@@ -365,8 +392,14 @@ def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     samples = int(args[0]) if args else 20
     start = time.perf_counter()
-    cases = [("iris", "tilted"), ("iris", "shipped"), ("x500", "tilted"), ("crazyflie", "tilted"),
-             ("hexa_x", "tilted"), ("hexa_x", "shipped")]
+    cases = [
+        ("iris", "tilted"),
+        ("iris", "shipped"),
+        ("x500", "tilted"),
+        ("crazyflie", "tilted"),
+        ("hexa_x", "tilted"),
+        ("hexa_x", "shipped"),
+    ]
     worst = 0.0
     print(f"Seed 001 Lagrangian vs Newton–Euler core, {samples} random states per vehicle")
     print(f"{'vehicle':<22} {'quantity':<20} {'max abs error':>14} {'max rel error':>14}")

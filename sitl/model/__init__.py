@@ -18,7 +18,14 @@ from sitl.model.params import DENSITY_REFERENCE, ModelParams
 from sitl.model.state import State, StateError
 
 __all__ = [
-    "ACTUATORS", "ROTOR_SPEEDS", "ModelParams", "Outputs", "State", "StateError", "derivative_of", "step",
+    "ACTUATORS",
+    "ROTOR_SPEEDS",
+    "ModelParams",
+    "Outputs",
+    "State",
+    "StateError",
+    "derivative_of",
+    "step",
 ]
 
 
@@ -56,8 +63,18 @@ def derivative_of(
     for i in range(n):
         j = 0 if params.rows == 1 else i
         rho = float(params.vehicle[j, DENSITY_REFERENCE]) if air_density is None else float(air_density)
-        sf = dynamics.derivative(state.array[i], refs[i], winds[i, 0], winds[i, 1], winds[i, 2], rho,
-                                 params.vehicle, params.rotors, j, out[i])
+        sf = dynamics.derivative(
+            state.array[i],
+            refs[i],
+            winds[i, 0],
+            winds[i, 1],
+            winds[i, 2],
+            rho,
+            params.vehicle,
+            params.rotors,
+            j,
+            out[i],
+        )
         force[i] = sf[:3]
     return out, force
 
@@ -81,12 +98,27 @@ def step(
     n = state.count
     new = state.copy()
     wind_arr = np.zeros((1, 3)) if wind is None else np.ascontiguousarray(np.broadcast_to(wind, (n, 3)), float)
-    rho = params.column(DENSITY_REFERENCE).copy() if air_density is None else np.ascontiguousarray(
-        np.broadcast_to(air_density, (n,)), float)
+    rho = (
+        params.column(DENSITY_REFERENCE).copy()
+        if air_density is None
+        else np.ascontiguousarray(np.broadcast_to(air_density, (n,)), float)
+    )
     work = np.zeros((n, WORK_ROWS, new.array.shape[1]))
     out = np.zeros((n, 5))
-    run_batch(new.array, new.landed, np.ascontiguousarray(commands, float), kind, wind_arr, rho, params,
-               dt_us * 1e-6, substeps, METHODS[method], work, out)
+    run_batch(
+        new.array,
+        new.landed,
+        np.ascontiguousarray(commands, float),
+        kind,
+        wind_arr,
+        rho,
+        params,
+        dt_us * 1e-6,
+        substeps,
+        METHODS[method],
+        work,
+        out,
+    )
     return new, outputs_view(out)
 
 

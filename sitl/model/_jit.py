@@ -20,4 +20,3 @@ _OPTIONS: dict[str, Any] = {"cache": True, "fastmath": False, "error_model": "nu
 def njit(fn: F) -> F:
     """Compile a scalar helper or kernel with the core's options."""
     return numba.njit(**_OPTIONS)(fn)  # type: ignore[no-any-return]
-

@@ -6,6 +6,7 @@ is independent of how the batch is split, so threading never changes a single bi
 
 from __future__ import annotations
 
+import itertools
 import os
 from concurrent.futures import ThreadPoolExecutor
 
@@ -53,15 +54,45 @@ def run_batch(
     n = state.shape[0]
     workers = _CPUS
     if n < PARALLEL_THRESHOLD or workers == 1:
-        step_batch(state, landed, commands, kind, wind, density, params.vehicle, params.rotors, dt, substeps, method,
-                   work, outputs, 0, n)
+        step_batch(
+            state,
+            landed,
+            commands,
+            kind,
+            wind,
+            density,
+            params.vehicle,
+            params.rotors,
+            dt,
+            substeps,
+            method,
+            work,
+            outputs,
+            0,
+            n,
+        )
         return
     bounds = np.linspace(0, n, workers + 1).astype(int)
     futures = [
-        _executor().submit(step_batch, state, landed, commands, kind, wind, density, params.vehicle, params.rotors,
-                           dt, substeps,
-                           method, work, outputs, int(a), int(b))
-        for a, b in zip(bounds[:-1], bounds[1:])
+        _executor().submit(
+            step_batch,
+            state,
+            landed,
+            commands,
+            kind,
+            wind,
+            density,
+            params.vehicle,
+            params.rotors,
+            dt,
+            substeps,
+            method,
+            work,
+            outputs,
+            int(a),
+            int(b),
+        )
+        for a, b in itertools.pairwise(bounds)
     ]
     for f in futures:
         f.result()

@@ -46,4 +46,5 @@ def touch_down(y, vp, j):
 @njit
 def resting_specific_force(y, gravity):
     """Specific force (FRD) of a body at rest: −g along NED down, rotated into the body."""
-    return rotate_ned_to_body(y[L.ATTITUDE], y[L.ATTITUDE + 1], y[L.ATTITUDE + 2], y[L.ATTITUDE + 3], 0.0, 0.0, -gravity)
+    a = L.ATTITUDE
+    return rotate_ned_to_body(y[a], y[a + 1], y[a + 2], y[a + 3], 0.0, 0.0, -gravity)

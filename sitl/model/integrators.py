@@ -137,8 +137,22 @@ def step_batch(state, landed, commands, kind, wind, density, vp, rp, dt, substep
         w = i * sw
         d = i * sd
         landed[i] = step_vehicle(
-            state[i], landed[i], commands[i], kind, wind[w, 0], wind[w, 1], wind[w, 2], density[d],
-            vp, rp, j, dt, substeps, method, work[i], outputs[i],
+            state[i],
+            landed[i],
+            commands[i],
+            kind,
+            wind[w, 0],
+            wind[w, 1],
+            wind[w, 2],
+            density[d],
+            vp,
+            rp,
+            j,
+            dt,
+            substeps,
+            method,
+            work[i],
+            outputs[i],
         )
 
 
