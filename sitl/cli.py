@@ -157,14 +157,25 @@ def mixer_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _speed(text: str) -> float | None:
+    """`--speed`: a positive real-time factor, or None for 'max' (as fast as possible)."""
+    if text == "max":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0 or value == float("inf"):
+        raise ConfigError("--speed", "", "a positive number or 'max'", text)
+    return value
+
+
 def run(args: argparse.Namespace) -> int:
     from sitl.demo import fly
     from sitl.simulation import Simulation
 
+    speed = _speed(args.speed)
     sim = Simulation(args.vehicle)
-    speed = None if args.speed == "max" else float(args.speed)
-    if speed is not None and speed <= 0:
-        raise ConfigError("--speed", "", "a positive number or 'max'", args.speed)
     print(
         f"sitl: {sim.vehicle.name} on the built-in demonstration flight (take off, hold "
         f"{args.altitude:g} m, land), {sim.dt_us} µs steps, speed {args.speed}. No autopilot attached."

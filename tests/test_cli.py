@@ -45,6 +45,8 @@ def test_px4_params_formats() -> None:
         (("vehicle", "show", "nope"), "sitl: error: nope: expected a shipped vehicle name"),
         (("vehicle", "show", "/no/such/file.toml"), "file not found"),
         (("run", "--speed", "-3"), "--speed: expected a positive number or 'max', got '-3'"),
+        (("run", "--speed", "fast"), "--speed: expected a positive number or 'max', got 'fast'"),
+        (("run", "--vehicle", "nope"), "nope: expected a shipped vehicle name"),
     ],
 )
 def test_user_mistakes_end_in_one_line_not_a_traceback(args: tuple[str, ...], message: str) -> None:

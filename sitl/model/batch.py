@@ -52,47 +52,12 @@ def run_batch(
 ) -> None:
     """Advance all N vehicles by dt in place (see `integrators.step_batch` for the shapes)."""
     n = state.shape[0]
-    workers = _CPUS
-    if n < PARALLEL_THRESHOLD or workers == 1:
-        step_batch(
-            state,
-            landed,
-            commands,
-            kind,
-            wind,
-            density,
-            params.vehicle,
-            params.rotors,
-            dt,
-            substeps,
-            method,
-            work,
-            outputs,
-            0,
-            n,
-        )
+    args = (state, landed, commands, kind, wind, density, params.vehicle, params.rotors, dt, substeps, method,
+            work, outputs)  # fmt: skip
+    if n < PARALLEL_THRESHOLD or _CPUS == 1:
+        step_batch(*args, 0, n)
         return
-    bounds = np.linspace(0, n, workers + 1).astype(int)
-    futures = [
-        _executor().submit(
-            step_batch,
-            state,
-            landed,
-            commands,
-            kind,
-            wind,
-            density,
-            params.vehicle,
-            params.rotors,
-            dt,
-            substeps,
-            method,
-            work,
-            outputs,
-            int(a),
-            int(b),
-        )
-        for a, b in itertools.pairwise(bounds)
-    ]
+    bounds = np.linspace(0, n, _CPUS + 1).astype(int)
+    futures = [_executor().submit(step_batch, *args, int(a), int(b)) for a, b in itertools.pairwise(bounds)]
     for f in futures:
         f.result()
