@@ -424,3 +424,14 @@ def test_a_flat_battery_cannot_hold_a_heavy_hover(charge: float, climbs: bool) -
     np.testing.assert_allclose(sim.state.rotor_speed[0], limit, rtol=1e-3)
     assert (limit > heavy.hover_speeds()[0]) == climbs
     assert (sim.state.velocity[0, 2] < 0.0) == climbs
+
+
+def test_pure_step_equals_the_simulation_and_leaves_its_input_alone(iris: sitl.Vehicle) -> None:
+    sim = airborne(iris, 30.0)
+    before = sim.state.copy()
+    command = np.atleast_2d(1.02 * iris.hover_commands())
+    new, outputs = sitl.step(before, iris.params(), command, dt_us=4000)
+    sim.step(actuators=command)
+    assert np.array_equal(new.array, sim.state.array)
+    assert np.array_equal(outputs.specific_force, sim.outputs.specific_force)
+    np.testing.assert_array_equal(before.position, [[0.0, 0.0, -30.0]])  # untouched

@@ -10,7 +10,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sitl.model import dynamics, layout
+from sitl.model import dynamics
 from sitl.model.batch import run_batch
 from sitl.model.dynamics import ACTUATORS, ROTOR_SPEEDS
 from sitl.model.integrators import METHODS, WORK_ROWS
@@ -122,4 +122,3 @@ def step(
     return new, outputs_view(out)
 
 
-del layout
