@@ -1,0 +1,134 @@
+"""What every sensor shares: the truth it samples, its random streams, and its schedule.
+
+Randomness. Every noise channel of every sensor instance of every vehicle draws from its own
+`numpy.random.Generator`, seeded from (vehicle seed, sensor name, instance, channel name) through
+`SeedSequence` spawn keys. So the same seed gives the same bits; adding a sensor, an instance or
+a channel never changes another's noise; and vehicle i of a batch draws exactly what a single
+run with vehicle i's seed draws. Normals are drawn in blocks per vehicle (numpy's Generator
+yields the same sequence whether drawn one at a time or in blocks), so the cost per sample stays
+small on the batch axis.
+
+Schedule. A sensor samples at its own rate in Hz of *sim* time: it is due whenever the sim time
+reaches its next due time (integer µs), whatever the physics step.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.env.geodesy import Home
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth of N vehicles at one instant, in design.md §2 conventions (SI, NED, FRD)."""
+
+    time_us: int
+    position: np.ndarray  # (N, 3) NED m from home
+    velocity: np.ndarray  # (N, 3) NED m/s
+    attitude: np.ndarray  # (N, 4) quaternion w, x, y, z, body → NED
+    body_rate: np.ndarray  # (N, 3) FRD rad/s
+    specific_force: np.ndarray  # (N, 3) FRD m/s²
+    rotor_speed: np.ndarray  # (N, R) rad/s
+    wind: np.ndarray  # (N, 3) NED m/s
+    home: Home
+    ground_down: np.ndarray  # (N,) NED down of the ground under each vehicle, m
+
+    @property
+    def count(self) -> int:
+        return int(self.position.shape[0])
+
+    def rotation(self) -> np.ndarray:
+        """R(q) body → NED, (N, 3, 3)."""
+        from sitl.model.state import quaternion_to_matrix
+
+        return quaternion_to_matrix(self.attitude)
+
+
+def _key(text: str) -> int:
+    """A stable 32-bit key for a name (Python's hash() changes between processes)."""
+    return int.from_bytes(hashlib.sha256(text.encode()).digest()[:4], "little")
+
+
+class Streams:
+    """The random streams of a run: one seed per vehicle, one stream per noise channel."""
+
+    def __init__(self, seeds: int | np.ndarray | list[int], count: int = 1) -> None:
+        array = np.atleast_1d(np.asarray(seeds, dtype=np.int64))
+        if array.size == 1:
+            # one run seed for the batch: vehicle i draws from (seed, i)
+            self._entropy = [(int(array[0]), i) for i in range(count)]
+        elif array.size == count:
+            # a seed per vehicle: vehicle i draws what a single run with seed s_i draws
+            self._entropy = [(int(s), 0) for s in array]
+        else:
+            raise ValueError(f"give one seed or {count} seeds (one per vehicle), got {array.size}")
+        if np.any(array < 0):
+            raise ValueError(f"seeds must be ≥ 0, got {array.tolist()}")
+        self.count = count
+
+    def generators(self, sensor: str, instance: int, channel: str) -> list[np.random.Generator]:
+        """One generator per vehicle for one noise channel of one sensor instance."""
+        key = (_key(sensor), instance, _key(channel))
+        return [
+            np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy=list(e), spawn_key=key)))
+            for e in self._entropy
+        ]
+
+    def normal(self, sensor: str, instance: int, channel: str, width: int) -> NormalStream:
+        return NormalStream(self.generators(sensor, instance, channel), width)
+
+
+class NormalStream:
+    """Standard normal draws, (N, width) per call, refilled in blocks per vehicle."""
+
+    def __init__(self, generators: list[np.random.Generator], width: int) -> None:
+        self._generators = generators
+        self.width = width
+        n = len(generators)
+        self._block = max(1, min(256, 65_536 // max(1, n * width)))
+        self._buffer = np.empty((n, self._block, width))
+        self._next = self._block
+
+    def draw(self) -> np.ndarray:
+        if self._next == self._block:
+            for i, g in enumerate(self._generators):
+                g.standard_normal(out=self._buffer[i])
+            self._next = 0
+        sample = self._buffer[:, self._next, :]
+        self._next += 1
+        return sample
+
+    def uniform_generators(self) -> list[np.random.Generator]:
+        """The same vehicles' generators, for draws other than normals (events, dropouts)."""
+        return self._generators
+
+
+class Schedule:
+    """When a sensor running at `rate_hz` of sim time is due (integer µs, no drift)."""
+
+    def __init__(self, rate_hz: float, start_us: int = 0) -> None:
+        if not rate_hz > 0:
+            raise ValueError(f"a sensor rate must be > 0 Hz, got {rate_hz}")
+        self.rate_hz = float(rate_hz)
+        self._count = 0
+        self._start = start_us
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.rate_hz
+
+    def due(self, time_us: int) -> bool:
+        """True (and advance) when `time_us` has reached the next sample time."""
+        if time_us >= self.next_us:
+            while time_us >= self.next_us:
+                self._count += 1
+            return True
+        return False
+
+    @property
+    def next_us(self) -> int:
+        return self._start + round(self._count * 1e6 / self.rate_hz)
