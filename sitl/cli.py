@@ -138,6 +138,27 @@ def vehicle_px4_params(args: argparse.Namespace) -> int:
     return 0
 
 
+def sensors_show(args: argparse.Namespace) -> int:
+    from dataclasses import fields
+
+    v = load_vehicle(args.name)
+    print(f"sensors of {v.name} ({v.source}); rates in Hz of sim time, SI units unless named")
+    for kind, config in v.sensors.fitted():
+        values = {f.name: getattr(config, f.name) for f in fields(config)}
+        rate = values.pop("rate_hz", None)
+        count = values.pop("instances", 1)
+        values.pop("enabled", None)
+        head = f"{kind} ×{count}" if count != 1 else kind
+        print(f"\n  {head:<14} {rate:g} Hz" if rate is not None else f"\n  {head}")
+        for key, value in values.items():
+            shown = f"{value:.6g}" if isinstance(value, float) else str(value)
+            print(f"    {key:<28} {shown}")
+    missing = [kind for kind in ("rangefinder", "optical_flow", "airspeed") if getattr(v.sensors, kind) is None]
+    if missing:
+        print(f"\n  not fitted: {', '.join(missing)} (enable with [sensors.NAME] enabled = true)")
+    return 0
+
+
 def mixer_list(_: argparse.Namespace) -> int:
     for name in shipped_names("mixers"):
         data, _src = load_named("mixers", name)
@@ -228,6 +249,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="airframe: `param set-default` lines; env: PX4_PARAM_* exports; json",
     )
     p.set_defaults(func=vehicle_px4_params)
+
+    sensors = sub.add_parser("sensors", help="inspect a vehicle's sensors").add_subparsers(dest="action")
+    p = sensors.add_parser("show", help="each sensor with its rate and noise figures")
+    p.add_argument("name", help="vehicle: shipped name or path")
+    p.set_defaults(func=sensors_show)
 
     mixer = sub.add_parser("mixer", help="inspect mixers").add_subparsers(dest="action")
     p = mixer.add_parser("list")

@@ -8,7 +8,7 @@ thrust-to-weight, allocation, PX4 parameters) from the same numbers the simulato
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -20,6 +20,9 @@ from sitl.model.integrators import METHODS
 from sitl.model.params import ModelParams
 from sitl.model.rotor import CURVES, command_for_speed
 from sitl.resources import load_named
+
+if TYPE_CHECKING:
+    from sitl.sensors.suite import SensorsConfig
 
 STANDARD_GRAVITY = 9.80665  # m/s²
 SEA_LEVEL_DENSITY = 1.225  # kg/m³, ISA
@@ -95,6 +98,7 @@ class Vehicle:
     battery: BatterySpec | None
     integrator: str
     substeps: int
+    sensors: SensorsConfig
     raw: dict[str, Any] = field(repr=False, compare=False)
 
     @property
@@ -326,6 +330,10 @@ def _parse(data: dict[str, Any], source: str) -> Vehicle:
         )
         bs.finish()
 
+    from sitl.sensors.suite import SensorsConfig  # noqa: PLC0415 (sensors import the env and its models)
+
+    sensors = SensorsConfig.from_section(top.table("sensors", {}))
+
     sim = top.table("simulation", {})
     integrator = sim.string("integrator", "rk4", choices=tuple(METHODS))
     substeps = sim.integer("substeps", 1, min=1, max=1000)
@@ -345,6 +353,7 @@ def _parse(data: dict[str, Any], source: str) -> Vehicle:
         battery=battery,
         integrator=integrator,
         substeps=substeps,
+        sensors=sensors,
         raw=dict(data),
     )
 

@@ -132,3 +132,30 @@ class Schedule:
     @property
     def next_us(self) -> int:
         return self._start + round(self._count * 1e6 / self.rate_hz)
+
+
+class GaussMarkov:
+    """A first-order Gauss–Markov bias, discretized exactly (Gazebo's IMU plugin form):
+
+        b ← φ b + σ_rw √(τ/2 · (1 − φ²)) · N(0, 1),   φ = e^(−dt/τ)
+
+    σ_rw is the random-walk density (unit/√s): for dt ≪ τ the bias random-walks with variance
+    σ_rw² t; its steady-state standard deviation is σ_rw √(τ/2). τ = inf gives a pure random walk.
+    """
+
+    def __init__(self, stream: NormalStream, random_walk: float | np.ndarray, tau_s: float,
+                 initial: np.ndarray | None = None) -> None:
+        self.stream = stream
+        self.random_walk = np.asarray(random_walk, dtype=float)
+        self.tau_s = float(tau_s)
+        n = len(stream.uniform_generators())
+        self.value = np.zeros((n, stream.width)) if initial is None else np.array(initial, dtype=float)
+
+    def advance(self, dt_s: float) -> np.ndarray:
+        if np.isinf(self.tau_s):
+            phi, scale = 1.0, np.sqrt(dt_s)
+        else:
+            phi = np.exp(-dt_s / self.tau_s)
+            scale = np.sqrt(self.tau_s / 2.0 * -np.expm1(-2.0 * dt_s / self.tau_s))
+        self.value = phi * self.value + self.random_walk * scale * self.stream.draw()
+        return self.value

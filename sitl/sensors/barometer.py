@@ -1,0 +1,83 @@
+"""Barometer: ISA static pressure at the vehicle's altitude (MSL), with noise and drift.
+
+    p = p_ISA(h_home − down) + b(t) + σ N(0, 1),   b: Gauss–Markov drift (`GaussMarkov`)
+    pressure altitude = ISA inverse of the measured pressure;  T = T_ISA(h) + offset + noise
+
+Defaults follow the MS5611 on Pixhawk-class boards: 1.2 Pa RMS at its highest oversampling
+(≈ 0.1 m), 50 Hz; drift 0.1 Pa/√s with τ 1000 s (steady state ≈ 2.2 Pa, ≈ 0.2 m). PX4 reads
+HIL_SENSOR.abs_pressure in hPa, pressure_alt in m and temperature in °C.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.config import Section
+from sitl.env import atmosphere
+from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth
+
+
+@dataclass(frozen=True)
+class Config:
+    rate_hz: float = 50.0
+    instances: int = 1
+    noise_pa: float = 1.2  # white noise σ per sample
+    drift_pa: float = 0.1  # random-walk density of the drift, Pa/√s
+    drift_tau_s: float = 1000.0
+    temperature_offset_c: float = 0.0  # board heating above ambient
+    temperature_noise_c: float = 0.01
+
+    @classmethod
+    def from_section(cls, s: Section) -> Config:
+        d = cls()
+        config = cls(
+            rate_hz=s.number("rate_hz", d.rate_hz, positive=True),
+            instances=s.integer("instances", d.instances, min=1, max=2),
+            noise_pa=s.number("noise_pa", d.noise_pa, min=0.0),
+            drift_pa=s.number("drift_pa", d.drift_pa, min=0.0),
+            drift_tau_s=s.number("drift_tau_s", d.drift_tau_s, positive=True),
+            temperature_offset_c=s.number("temperature_offset_c", d.temperature_offset_c),
+            temperature_noise_c=s.number("temperature_noise_c", d.temperature_noise_c, min=0.0),
+        )
+        s.finish()
+        return config
+
+
+@dataclass(frozen=True)
+class Sample:
+    time_us: int
+    instance: int
+    pressure_pa: np.ndarray  # (N,)
+    pressure_altitude_m: np.ndarray  # (N,) ISA altitude of the measured pressure
+    temperature_c: np.ndarray  # (N,)
+
+    @property
+    def pressure_hpa(self) -> np.ndarray:
+        return self.pressure_pa / 100.0
+
+
+class Barometer:
+    name = "baro"
+
+    def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0) -> None:
+        self.config = config
+        self.instance = instance
+        self.schedule = Schedule(config.rate_hz)
+        self.white = streams.normal(self.name, instance, "white", 1)
+        self.temperature_noise = streams.normal(self.name, instance, "temperature", 1)
+        self.drift = GaussMarkov(streams.normal(self.name, instance, "drift", 1), config.drift_pa,
+                                 config.drift_tau_s)
+
+    def update(self, truth: Truth) -> Sample | None:
+        if not self.schedule.due(truth.time_us):
+            return None
+        c = self.config
+        altitude = truth.home.altitude_m - truth.position[:, 2]
+        drift = self.drift.advance(self.schedule.period_s)[:, 0]
+        pressure = atmosphere.pressure(altitude) + drift + c.noise_pa * self.white.draw()[:, 0]
+        temperature = (atmosphere.temperature(altitude) - 273.15 + c.temperature_offset_c
+                       + c.temperature_noise_c * self.temperature_noise.draw()[:, 0])
+        return Sample(truth.time_us, self.instance, pressure, atmosphere.altitude_from_pressure(pressure),
+                      temperature)

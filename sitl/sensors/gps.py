@@ -1,0 +1,376 @@
+"""GPS receiver: delayed, noisy, biased geodetic position and NED velocity, with fix events.
+
+Model, per vehicle and axis (NED), at each sample time t (rate `rate_hz` of sim time):
+
+    p_reported(t) = p_truth(t − delay) + k_dop · (w + b) + jump
+    v_reported(t) = v_truth(t − delay) + k_dop · w_v
+
+- **Delay line.** Every truth handed to `update` (every physics step) goes into a buffer keyed by
+  sim time; a sample at t reports the latest truth at or before t − delay. When the delay is a
+  whole number of physics steps this is exactly truth(t − delay); otherwise the delay is rounded
+  *up* to the next step boundary (the reported truth is never newer than t − delay). Until the
+  sim has run for `delay_s`, the oldest truth seen is reported. `measured_at_us` says which truth
+  time a sample carries.
+- **White noise** w ~ N(0, σ_w²) per sample (`noise_xy_m`, `noise_z_m`). A noise density n
+  (m/√Hz, as Gazebo states it) corresponds to σ_w = n·√rate_hz; Gazebo's 2e-4 m/√Hz at 5 Hz is
+  0.45 mm, which is why our defaults state σ_w directly.
+- **Random-walk bias** b: first-order Gauss–Markov with stationary standard deviation σ_b
+  (`bias_xy_m`, `bias_z_m`) and correlation time τ (`bias_tau_s`), discretized exactly:
+
+      b ← e^(−dt/τ) b + σ_b √(1 − e^(−2dt/τ)) N(0, 1)
+
+  This is reference-vehicles.md's (Gazebo IMU plugin's) form
+  b ← e^(−dt/τ) b + σ_rw √(τ/2 · (1 − e^(−2dt/τ))) N(0, 1) with random-walk density
+  σ_rw = σ_b √(2/τ); it is run by the shared `GaussMarkov`. The bias starts from its stationary
+  distribution (`bias_init = "stationary"`, realistic for a receiver that has been on) or at zero
+  (`"zero"`, as Gazebo does), in which case Var b_k = σ_b² (1 − e^(−2 t_k/τ)).
+  Gazebo's own figures (random walk 2.0 / 4.0, τ 60 s) read as σ_rw give σ_b = σ_rw √(τ/2) ≈ 11 m
+  and 22 m; read as σ_b they fail PX4's pre-arm drift check (EKF2_REQ_HDRIFT 0.1 m/s on a 10 s
+  low-pass of the position derivative: a 2 m, 60 s bias drifts ≈ 0.1 m/s per axis). Defaults
+  here (0.5 m / 1.0 m, τ 60 s, white 5 cm / 10 cm) keep the drift metric ≈ 0.03 m/s at rest.
+- **Accuracy figures.** eph_m = k_dop·√(σ_w,xy² + σ_b,xy²) and epv_m = k_dop·√(σ_w,z² + σ_b,z²):
+  the 1-σ error per horizontal axis and vertically, which is how PX4's EKF uses them (as the
+  position observation noise per axis). Defaults: eph 0.50 m, epv 1.00 m (PX4 wants eph ≤ 3 m,
+  epv ≤ 5 m). HIL_GPS carries them in cm (PX4 reads `eph`/`epv` as cm although the MAVLink text
+  says "HDOP × 100").
+- **Satellites and DOP.** With n visible satellites, k_dop = √((n₀ − 3)/(n − 3)) where n₀ is the
+  configured `satellites` (k_dop = 1 there); DOP grows as 1/√(n − 3) (4 satellites solve a 3D fix
+  plus clock; each extra one adds redundancy). Both the errors and eph/epv scale with k_dop, so
+  the reported accuracy stays honest. Below 4 satellites there is no fix.
+- **Course** = atan2(v_e, v_n) in degrees [0, 360) from the reported velocity; NaN when the
+  reported ground speed is below `course_min_speed_mps` (HIL_GPS `cog` = UINT16_MAX, "unknown").
+
+Events (each takes a vehicle mask: a bool array (N,) or None for all vehicles; they act on the
+next sample, not through the delay line, as a receiver's status does):
+`lose_fix` / `restore_fix`, `set_satellites(n)`, `jump(offset_ned)` (adds a persistent offset,
+like a multipath jump) / `clear_jump`. Without a fix: fix_type = GPS_FIX_TYPE_NO_FIX, satellites
+as counted (0 after `lose_fix`), eph = epv = inf (UINT16_MAX on the wire), and lat/lon/alt,
+velocity, speed and course hold the last values reported with a fix. Random draws happen at every
+sample whatever the events, so an event never shifts later noise.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.config import Section
+from sitl.env.geodesy import ned_to_geodetic
+from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth
+
+FIX_3D = mavlink.GPS_FIX_TYPE_3D_FIX
+NO_FIX = mavlink.GPS_FIX_TYPE_NO_FIX
+MIN_SATELLITES_3D = 4
+UINT16_MAX = 65535
+UINT8_MAX = 255
+BIAS_INIT = ("stationary", "zero")
+
+
+@dataclass(frozen=True)
+class Config:
+    rate_hz: float = 10.0  # PX4 wants 5–10 Hz; 10 Hz as a u-blox M8/M9 set up by PX4
+    delay_s: float = 0.12  # latency of the reported solution (Gazebo 0.12 s, jMAVSim 0.2 s)
+    noise_xy_m: float = 0.05  # white position noise σ per sample, per horizontal axis
+    noise_z_m: float = 0.10  # white position noise σ per sample, vertical
+    bias_xy_m: float = 0.5  # Gauss–Markov bias, stationary σ per horizontal axis
+    bias_z_m: float = 1.0  # Gauss–Markov bias, stationary σ vertical
+    bias_tau_s: float = 60.0  # bias correlation time (Gazebo: 60 s)
+    bias_init: str = "stationary"  # "stationary": b₀ ~ N(0, σ_b²); "zero": b₀ = 0 (Gazebo)
+    velocity_noise_xy_mps: float = 0.05  # white velocity noise σ per sample, horizontal axes
+    velocity_noise_z_mps: float = 0.10  # white velocity noise σ per sample, vertical
+    satellites: int = 10  # satellites visible in normal conditions (PX4 wants ≥ 6)
+    course_min_speed_mps: float = 0.1  # below this ground speed the course is unknown (NaN)
+
+    def __post_init__(self) -> None:
+        if not self.rate_hz > 0:
+            raise ValueError(f"gps rate_hz must be > 0, got {self.rate_hz}")
+        if not 0 <= self.delay_s <= 2.0:
+            raise ValueError(f"gps delay_s must be in [0, 2] s, got {self.delay_s}")
+        if not self.bias_tau_s > 0 or not np.isfinite(self.bias_tau_s):
+            raise ValueError(f"gps bias_tau_s must be finite and > 0, got {self.bias_tau_s}")
+        if self.bias_init not in BIAS_INIT:
+            raise ValueError(f"gps bias_init must be one of {BIAS_INIT}, got {self.bias_init!r}")
+        if not MIN_SATELLITES_3D <= self.satellites < UINT8_MAX:
+            raise ValueError(f"gps satellites must be in [{MIN_SATELLITES_3D}, 254], got {self.satellites}")
+        for name in (
+            "noise_xy_m",
+            "noise_z_m",
+            "bias_xy_m",
+            "bias_z_m",
+            "velocity_noise_xy_mps",
+            "velocity_noise_z_mps",
+            "course_min_speed_mps",
+        ):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"gps {name} must be ≥ 0, got {getattr(self, name)}")
+
+    @classmethod
+    def from_section(cls, s: Section) -> Config:
+        d = cls()
+        config = cls(
+            rate_hz=s.number("rate_hz", d.rate_hz, positive=True),
+            delay_s=s.number("delay_s", d.delay_s, min=0.0, max=2.0),
+            noise_xy_m=s.number("noise_xy_m", d.noise_xy_m, min=0.0),
+            noise_z_m=s.number("noise_z_m", d.noise_z_m, min=0.0),
+            bias_xy_m=s.number("bias_xy_m", d.bias_xy_m, min=0.0),
+            bias_z_m=s.number("bias_z_m", d.bias_z_m, min=0.0),
+            bias_tau_s=s.number("bias_tau_s", d.bias_tau_s, positive=True),
+            bias_init=s.string("bias_init", d.bias_init, choices=BIAS_INIT),
+            velocity_noise_xy_mps=s.number("velocity_noise_xy_mps", d.velocity_noise_xy_mps, min=0.0),
+            velocity_noise_z_mps=s.number("velocity_noise_z_mps", d.velocity_noise_z_mps, min=0.0),
+            satellites=s.integer("satellites", d.satellites, min=MIN_SATELLITES_3D, max=UINT8_MAX - 1),
+            course_min_speed_mps=s.number("course_min_speed_mps", d.course_min_speed_mps, min=0.0),
+        )
+        s.finish()
+        return config
+
+    @property
+    def eph_m(self) -> float:
+        """Nominal 1-σ horizontal error per axis (at the configured satellite count)."""
+        return float(np.hypot(self.noise_xy_m, self.bias_xy_m))
+
+    @property
+    def epv_m(self) -> float:
+        """Nominal 1-σ vertical error (at the configured satellite count)."""
+        return float(np.hypot(self.noise_z_m, self.bias_z_m))
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One GPS solution of N vehicles (SI; `to_mavlink_fields` converts to HIL_GPS units)."""
+
+    time_us: int  # sim time the solution is output
+    measured_at_us: int  # sim time of the truth it describes (time_us − delay, on a step)
+    instance: int
+    lat_deg: np.ndarray  # (N,)
+    lon_deg: np.ndarray  # (N,)
+    alt_msl_m: np.ndarray  # (N,)
+    position_ned: np.ndarray  # (N, 3) the reported position in the local NED frame, m
+    velocity_ned: np.ndarray  # (N, 3) m/s
+    ground_speed: np.ndarray  # (N,) m/s, horizontal
+    course_deg: np.ndarray  # (N,) [0, 360), NaN when unknown (slow)
+    eph_m: np.ndarray  # (N,) 1-σ horizontal error per axis; inf without a fix
+    epv_m: np.ndarray  # (N,) 1-σ vertical error; inf without a fix
+    satellites: np.ndarray  # (N,) int
+    fix_type: np.ndarray  # (N,) int, GPS_FIX_TYPE_*
+
+
+def _mask(mask: np.ndarray | None, count: int) -> np.ndarray:
+    if mask is None:
+        return np.ones(count, dtype=bool)
+    m = np.asarray(mask)
+    if m.dtype != bool or m.shape != (count,):
+        raise ValueError(f"a vehicle mask must be a bool array of shape ({count},) or None, got {m.dtype} {m.shape}")
+    return m
+
+
+class Gps:
+    """A GPS receiver on N vehicles; `update` every physics step, a `Sample` when due."""
+
+    name = "gps"
+
+    def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0) -> None:
+        if streams.count != count:
+            raise ValueError(f"streams are for {streams.count} vehicles, the sensor for {count}")
+        self.config = config
+        self.count = count
+        self.instance = instance
+        self.schedule = Schedule(config.rate_hz)
+        c = config
+        self._delay_us = round(c.delay_s * 1e6)
+        self._white_sigma = np.array([c.noise_xy_m, c.noise_xy_m, c.noise_z_m])
+        self._velocity_sigma = np.array([c.velocity_noise_xy_mps, c.velocity_noise_xy_mps, c.velocity_noise_z_mps])
+        bias_sigma = np.array([c.bias_xy_m, c.bias_xy_m, c.bias_z_m])
+        self._white = streams.normal(self.name, instance, "position", 3)
+        self._velocity_noise = streams.normal(self.name, instance, "velocity", 3)
+        initial = np.zeros((count, 3))
+        if c.bias_init == "stationary":
+            initial = bias_sigma * streams.normal(self.name, instance, "bias_init", 3).draw()
+        self._bias = GaussMarkov(
+            streams.normal(self.name, instance, "bias", 3),
+            bias_sigma * np.sqrt(2.0 / c.bias_tau_s),
+            c.bias_tau_s,
+            initial=initial,
+        )
+        self._history: deque[tuple[int, np.ndarray, np.ndarray]] = deque()
+        self._last_sample_us: int | None = None
+        # event state
+        self._satellites = np.full(count, c.satellites, dtype=np.int64)
+        self._lost = np.zeros(count, dtype=bool)
+        self._jump = np.zeros((count, 3))
+        self._held: Sample | None = None
+
+    # ---- events -------------------------------------------------------------------------------
+
+    def lose_fix(self, mask: np.ndarray | None = None) -> None:
+        """No fix from the next sample on: NO_FIX, 0 satellites, position held."""
+        self._lost |= _mask(mask, self.count)
+
+    def restore_fix(self, mask: np.ndarray | None = None) -> None:
+        """Undo `lose_fix` (the satellite count set by `set_satellites` applies again)."""
+        self._lost &= ~_mask(mask, self.count)
+
+    def set_satellites(self, n: int | np.ndarray, mask: np.ndarray | None = None) -> None:
+        """Satellites in view: fewer ⇒ larger DOP, errors and eph/epv; below 4 ⇒ no fix."""
+        m = _mask(mask, self.count)
+        values = np.broadcast_to(np.asarray(n), (self.count,))
+        if not np.issubdtype(values.dtype, np.integer) or np.any(values < 0) or np.any(values >= UINT8_MAX):
+            raise ValueError(f"satellites must be integers in [0, 254], got {n!r}")
+        self._satellites[m] = values[m]
+
+    def jump(self, offset_ned: np.ndarray, mask: np.ndarray | None = None) -> None:
+        """Add a persistent NED position offset (m), (3,) or (N, 3), as a multipath jump does."""
+        m = _mask(mask, self.count)
+        offset = np.broadcast_to(np.asarray(offset_ned, dtype=float), (self.count, 3))
+        if not np.all(np.isfinite(offset)):
+            raise ValueError(f"a GPS jump must be finite, got {offset_ned!r}")
+        self._jump[m] += offset[m]
+
+    def clear_jump(self, mask: np.ndarray | None = None) -> None:
+        self._jump[_mask(mask, self.count)] = 0.0
+
+    @property
+    def bias_ned(self) -> np.ndarray:
+        """The random-walk bias state (N, 3), m, before the DOP scaling."""
+        return self._bias.value
+
+    @property
+    def jump_ned(self) -> np.ndarray:
+        return self._jump.copy()
+
+    # ---- sampling -----------------------------------------------------------------------------
+
+    def _delayed(self, time_us: int) -> tuple[int, np.ndarray, np.ndarray]:
+        target = time_us - self._delay_us
+        history = self._history
+        while len(history) >= 2 and history[1][0] <= target:
+            history.popleft()
+        return history[0]
+
+    def update(self, truth: Truth) -> Sample | None:
+        self._history.append(
+            (truth.time_us, np.array(truth.position, dtype=float), np.array(truth.velocity, dtype=float))
+        )
+        measured_at, position, velocity = self._delayed(truth.time_us)
+        if not self.schedule.due(truth.time_us):
+            return None
+        c = self.config
+        dt = 0.0 if self._last_sample_us is None else (truth.time_us - self._last_sample_us) * 1e-6
+        self._last_sample_us = truth.time_us
+        # draws at every sample, whatever the events (streams stay aligned)
+        white = self._white.draw() * self._white_sigma
+        velocity_noise = self._velocity_noise.draw() * self._velocity_sigma
+        bias = self._bias.advance(dt) if dt > 0 else self._bias.value
+
+        satellites = np.where(self._lost, 0, self._satellites)
+        fixed = satellites >= MIN_SATELLITES_3D
+        k_dop = np.sqrt((c.satellites - 3) / np.maximum(satellites - 3, 1))[:, None]
+        ned = position + k_dop * (white + bias) + self._jump
+        vel = velocity + k_dop * velocity_noise
+        lat, lon, alt = ned_to_geodetic(ned, truth.home)
+        speed = np.hypot(vel[:, 0], vel[:, 1])
+        course = np.where(
+            speed >= max(c.course_min_speed_mps, 1e-9),
+            np.mod(np.degrees(np.arctan2(vel[:, 1], vel[:, 0])), 360.0),
+            np.nan,
+        )
+        eph = np.where(fixed, k_dop[:, 0] * c.eph_m, np.inf)
+        epv = np.where(fixed, k_dop[:, 0] * c.epv_m, np.inf)
+
+        held = self._held
+        if held is not None and not np.all(fixed):
+            keep = ~fixed
+            lat = np.where(keep, held.lat_deg, lat)
+            lon = np.where(keep, held.lon_deg, lon)
+            alt = np.where(keep, held.alt_msl_m, alt)
+            ned = np.where(keep[:, None], held.position_ned, ned)
+            vel = np.where(keep[:, None], held.velocity_ned, vel)
+            speed = np.where(keep, held.ground_speed, speed)
+            course = np.where(keep, held.course_deg, course)
+        sample = Sample(
+            time_us=truth.time_us,
+            measured_at_us=measured_at,
+            instance=self.instance,
+            lat_deg=np.asarray(lat, dtype=float).reshape(self.count),
+            lon_deg=np.asarray(lon, dtype=float).reshape(self.count),
+            alt_msl_m=np.asarray(alt, dtype=float).reshape(self.count),
+            position_ned=ned,
+            velocity_ned=vel,
+            ground_speed=speed,
+            course_deg=course,
+            eph_m=eph,
+            epv_m=epv,
+            satellites=satellites.copy(),
+            fix_type=np.where(fixed, FIX_3D, NO_FIX),
+        )
+        if held is None or np.all(fixed):
+            self._held = sample
+        else:
+            self._held = _merge(held, sample, fixed)
+        return sample
+
+
+def _merge(held: Sample, new: Sample, fixed: np.ndarray) -> Sample:
+    """The values to hold: the new ones where there is a fix, the held ones elsewhere."""
+
+    def pick(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.where(fixed.reshape((-1,) + (1,) * (a.ndim - 1)), b, a)
+
+    return Sample(
+        time_us=new.time_us,
+        measured_at_us=new.measured_at_us,
+        instance=new.instance,
+        lat_deg=pick(held.lat_deg, new.lat_deg),
+        lon_deg=pick(held.lon_deg, new.lon_deg),
+        alt_msl_m=pick(held.alt_msl_m, new.alt_msl_m),
+        position_ned=pick(held.position_ned, new.position_ned),
+        velocity_ned=pick(held.velocity_ned, new.velocity_ned),
+        ground_speed=pick(held.ground_speed, new.ground_speed),
+        course_deg=pick(held.course_deg, new.course_deg),
+        eph_m=new.eph_m,
+        epv_m=new.epv_m,
+        satellites=new.satellites,
+        fix_type=new.fix_type,
+    )
+
+
+def _uint16(value: float, scale: float) -> int:
+    """A non-negative reading in wire units, UINT16_MAX when unknown or not representable."""
+    if not np.isfinite(value):
+        return UINT16_MAX
+    return int(min(round(value * scale), UINT16_MAX - 1))
+
+
+def _int16(value: float) -> int:
+    return int(np.clip(round(value * 100.0), -32768, 32767))
+
+
+def to_mavlink_fields(sample: Sample, i: int) -> dict[str, Any]:
+    """HIL_GPS fields (pymavlink names and wire units) of vehicle i.
+
+    lat/lon degE7, alt mm MSL, eph/epv cm (as PX4 reads them; UINT16_MAX when unknown), vel and
+    vn/ve/vd cm/s, cog cdeg in [0, 35999] (UINT16_MAX when unknown), yaw 0 (not available).
+    """
+    course = float(sample.course_deg[i])
+    cog = UINT16_MAX if not np.isfinite(course) else round(course * 100.0) % 36000
+    return {
+        "time_usec": int(sample.time_us),
+        "fix_type": int(sample.fix_type[i]),
+        "lat": round(float(sample.lat_deg[i]) * 1e7),
+        "lon": round(float(sample.lon_deg[i]) * 1e7),
+        "alt": round(float(sample.alt_msl_m[i]) * 1e3),
+        "eph": _uint16(float(sample.eph_m[i]), 100.0),
+        "epv": _uint16(float(sample.epv_m[i]), 100.0),
+        "vel": _uint16(float(sample.ground_speed[i]), 100.0),
+        "vn": _int16(float(sample.velocity_ned[i, 0])),
+        "ve": _int16(float(sample.velocity_ned[i, 1])),
+        "vd": _int16(float(sample.velocity_ned[i, 2])),
+        "cog": cog,
+        "satellites_visible": int(min(sample.satellites[i], UINT8_MAX - 1)),
+        "id": int(sample.instance),
+        "yaw": 0,
+    }

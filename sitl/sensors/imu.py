@@ -1,0 +1,159 @@
+"""Inertial measurement unit: accelerometer (specific force) and gyroscope (body rate), FRD.
+
+For each axis of each instance (up to 3, like PX4's accel/gyro ids 0–2):
+
+    measured = clip( M (truth + turn-on bias + b(t) + vibration) + white noise )
+    white noise σ_d = N_d / √Δt  (N_d the noise density, Δt the sample period)
+    b(t): first-order Gauss–Markov, exact discretization (`GaussMarkov`)
+    M = (I + diag(scale errors)) (I + [misalignment]×): drawn once per instance at start
+
+Defaults are the Analog Devices ADIS16448 figures Gazebo's IMU plugin ships (reference-vehicles.md):
+gyro 3.394e-4 rad/s/√Hz, bias random walk 3.879e-5 rad/s²/√Hz, τ 1000 s, turn-on 8.73e-3 rad/s;
+accel 4e-3 m/s²/√Hz, random walk 6e-3 m/s³/√Hz, τ 300 s, turn-on 0.196 m/s². Range ±16 g and
+±2000 °/s as PX4's sensor 0. Vibration (off by default) is the once-per-revolution imbalance of
+each rotor: amplitude k (Ω/1000 rad/s)², rotating in the body x–y plane at the rotor's speed, so
+it aliases into the samples as it does in a real airframe.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.config import Section
+from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth
+
+STANDARD_GRAVITY = 9.80665
+
+
+@dataclass(frozen=True)
+class Config:
+    rate_hz: float = 250.0
+    instances: int = 1
+    accel_noise_density: float = 4.0e-3  # m/s²/√Hz
+    accel_random_walk: float = 6.0e-3  # m/s³/√Hz
+    accel_bias_tau_s: float = 300.0
+    accel_turn_on_bias: float = 0.196  # m/s², σ per axis
+    accel_range: float = 16.0 * STANDARD_GRAVITY  # m/s²
+    gyro_noise_density: float = 3.394e-4  # rad/s/√Hz
+    gyro_random_walk: float = 3.879e-5  # rad/s²/√Hz
+    gyro_bias_tau_s: float = 1000.0
+    gyro_turn_on_bias: float = 8.73e-3  # rad/s, σ per axis
+    gyro_range: float = np.deg2rad(2000.0)  # rad/s
+    scale_factor: float = 0.0  # σ of the per-axis scale error (0.001 = 0.1 %)
+    misalignment: float = 0.0  # σ of the per-axis misalignment angle, rad
+    vibration_accel: float = 0.0  # m/s² at 1000 rad/s rotor speed
+    vibration_gyro: float = 0.0  # rad/s at 1000 rad/s rotor speed
+
+    @classmethod
+    def from_section(cls, s: Section) -> Config:
+        d = cls()
+        config = cls(
+            rate_hz=s.number("rate_hz", d.rate_hz, positive=True),
+            instances=s.integer("instances", d.instances, min=1, max=3),
+            accel_noise_density=s.number("accel_noise_density", d.accel_noise_density, min=0.0),
+            accel_random_walk=s.number("accel_random_walk", d.accel_random_walk, min=0.0),
+            accel_bias_tau_s=s.number("accel_bias_tau_s", d.accel_bias_tau_s, positive=True),
+            accel_turn_on_bias=s.number("accel_turn_on_bias", d.accel_turn_on_bias, min=0.0),
+            accel_range=s.number("accel_range", d.accel_range, positive=True),
+            gyro_noise_density=s.number("gyro_noise_density", d.gyro_noise_density, min=0.0),
+            gyro_random_walk=s.number("gyro_random_walk", d.gyro_random_walk, min=0.0),
+            gyro_bias_tau_s=s.number("gyro_bias_tau_s", d.gyro_bias_tau_s, positive=True),
+            gyro_turn_on_bias=s.number("gyro_turn_on_bias", d.gyro_turn_on_bias, min=0.0),
+            gyro_range=s.number("gyro_range", d.gyro_range, positive=True),
+            scale_factor=s.number("scale_factor", d.scale_factor, min=0.0, max=0.5),
+            misalignment=s.number("misalignment", d.misalignment, min=0.0, max=0.5),
+            vibration_accel=s.number("vibration_accel", d.vibration_accel, min=0.0),
+            vibration_gyro=s.number("vibration_gyro", d.vibration_gyro, min=0.0),
+        )
+        s.finish()
+        return config
+
+
+@dataclass(frozen=True)
+class Sample:
+    time_us: int
+    instance: int
+    accel: np.ndarray  # (N, 3) m/s², FRD specific force
+    gyro: np.ndarray  # (N, 3) rad/s, FRD
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    o = np.zeros_like(x)
+    return np.stack([np.stack([o, -z, y], -1), np.stack([z, o, -x], -1), np.stack([-y, x, o], -1)], -2)
+
+
+class _Axis3:
+    """One triad (accelerometer or gyroscope) of one instance."""
+
+    def __init__(self, kind: str, streams: Streams, count: int, instance: int, density: float, walk: float,
+                 tau: float, turn_on: float, limit: float, scale: float, misalign: float, vibration: float) -> None:
+        name = f"imu.{kind}"
+        self.density = density
+        self.limit = limit
+        self.vibration = vibration
+        self.white = streams.normal(name, instance, "white", 3)
+        initial = turn_on * streams.normal(name, instance, "turn_on", 3).draw().copy()
+        self.bias = GaussMarkov(streams.normal(name, instance, "bias", 3), walk, tau, initial)
+        s = streams.normal(name, instance, "scale", 3).draw() * scale
+        m = streams.normal(name, instance, "misalignment", 3).draw() * misalign
+        self.matrix = None
+        if scale > 0.0 or misalign > 0.0:
+            self.matrix = (np.eye(3) + np.einsum("ni,ij->nij", s, np.eye(3))) @ (np.eye(3) + _skew(m))
+
+    def measure(self, truth: np.ndarray, vibration: np.ndarray | None, dt: float) -> np.ndarray:
+        value = truth + self.bias.advance(dt)
+        if vibration is not None and self.vibration > 0.0:
+            value = value + self.vibration * vibration
+        if self.matrix is not None:
+            value = np.einsum("nij,nj->ni", self.matrix, value)
+        value = value + (self.density / np.sqrt(dt)) * self.white.draw()
+        return np.clip(value, -self.limit, self.limit)
+
+
+class Imu:
+    """One IMU instance (accelerometer + gyroscope) for N vehicles."""
+
+    name = "imu"
+
+    def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0) -> None:
+        self.config = config
+        self.instance = instance
+        self.schedule = Schedule(config.rate_hz)
+        c = config
+        self.accel = _Axis3("accel", streams, count, instance, c.accel_noise_density, c.accel_random_walk,
+                            c.accel_bias_tau_s, c.accel_turn_on_bias, c.accel_range, c.scale_factor,
+                            c.misalignment, c.vibration_accel)
+        self.gyro = _Axis3("gyro", streams, count, instance, c.gyro_noise_density, c.gyro_random_walk,
+                           c.gyro_bias_tau_s, c.gyro_turn_on_bias, c.gyro_range, c.scale_factor,
+                           c.misalignment, c.vibration_gyro)
+        self._vibrating = c.vibration_accel > 0.0 or c.vibration_gyro > 0.0
+        self._phase: np.ndarray | None = None
+        self._phase_stream = streams.generators("imu.vibration", instance, "phase")
+
+    def _vibration(self, truth: Truth, dt: float) -> np.ndarray | None:
+        """Σ (Ω_i/1000)² (cos φ_i, sin φ_i, 0), φ_i advancing at each rotor's speed."""
+        if not self._vibrating:
+            return None
+        omega = truth.rotor_speed
+        if self._phase is None:
+            self._phase = np.array([g.uniform(0.0, 2 * np.pi, omega.shape[1]) for g in self._phase_stream])
+        self._phase = np.mod(self._phase + omega * dt, 2 * np.pi)
+        amplitude = (omega / 1000.0) ** 2
+        return np.stack([np.sum(amplitude * np.cos(self._phase), axis=1),
+                         np.sum(amplitude * np.sin(self._phase), axis=1),
+                         np.zeros(omega.shape[0])], axis=1)
+
+    def update(self, truth: Truth) -> Sample | None:
+        if not self.schedule.due(truth.time_us):
+            return None
+        dt = self.schedule.period_s
+        vibration = self._vibration(truth, dt)
+        return Sample(
+            time_us=truth.time_us,
+            instance=self.instance,
+            accel=self.accel.measure(truth.specific_force, vibration, dt),
+            gyro=self.gyro.measure(truth.body_rate, vibration, dt),
+        )

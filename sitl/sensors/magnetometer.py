@@ -1,0 +1,87 @@
+"""Magnetometer: the World Magnetic Model field at the vehicle, seen in the body, in gauss.
+
+    m_body = Rᵀ m_WMM(lat, lon, alt) + hard-iron bias + b(t) + σ_d N(0, 1)
+
+The WMM field is evaluated at the vehicle's geodetic position every `field_update_s` of sim time
+(it changes by < 0.1 % over 100 m, and the model is costly to evaluate), then rotated with the
+attitude every sample. Defaults are Gazebo's magnetometer plugin: 100 Hz, 4e-4 G/√Hz, bias
+random walk 6.4e-6 G/√s with τ 600 s; hard-iron bias 0 unless configured.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.config import Section
+from sitl.env.geodesy import ned_to_geodetic
+from sitl.env.magnetic import MagneticField
+from sitl.model.state import quaternion_to_matrix
+from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth
+
+
+@dataclass(frozen=True)
+class Config:
+    rate_hz: float = 100.0
+    instances: int = 1
+    noise_density: float = 4.0e-4  # G/√Hz
+    random_walk: float = 6.4e-6  # G/√s
+    bias_tau_s: float = 600.0
+    hard_iron: tuple[float, float, float] = (0.0, 0.0, 0.0)  # G, FRD
+    field_update_s: float = 1.0
+
+    @classmethod
+    def from_section(cls, s: Section) -> Config:
+        d = cls()
+        config = cls(
+            rate_hz=s.number("rate_hz", d.rate_hz, positive=True),
+            instances=s.integer("instances", d.instances, min=1, max=2),
+            noise_density=s.number("noise_density", d.noise_density, min=0.0),
+            random_walk=s.number("random_walk", d.random_walk, min=0.0),
+            bias_tau_s=s.number("bias_tau_s", d.bias_tau_s, positive=True),
+            hard_iron=tuple(s.vector("hard_iron", 3, list(d.hard_iron)).tolist()),
+            field_update_s=s.number("field_update_s", d.field_update_s, positive=True),
+        )
+        s.finish()
+        return config
+
+
+@dataclass(frozen=True)
+class Sample:
+    time_us: int
+    instance: int
+    field: np.ndarray  # (N, 3) gauss, FRD
+
+
+class Magnetometer:
+    name = "mag"
+
+    def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0,
+                 model: MagneticField | None = None) -> None:
+        self.config = config
+        self.instance = instance
+        self.schedule = Schedule(config.rate_hz)
+        self.model = model or MagneticField()
+        self.white = streams.normal(self.name, instance, "white", 3)
+        self.bias = GaussMarkov(streams.normal(self.name, instance, "bias", 3), config.random_walk,
+                                config.bias_tau_s)
+        self._field_ned: np.ndarray | None = None
+        self._field_due_us = 0
+
+    def field_ned(self, truth: Truth) -> np.ndarray:
+        """WMM field (N, 3) gauss, NED, refreshed every `field_update_s` of sim time."""
+        if self._field_ned is None or truth.time_us >= self._field_due_us:
+            lat, lon, alt = ned_to_geodetic(truth.position, truth.home)
+            self._field_ned = np.asarray(self.model.ned_gauss(lat, lon, alt), dtype=float).reshape(-1, 3)
+            self._field_due_us = truth.time_us + round(self.config.field_update_s * 1e6)
+        return self._field_ned
+
+    def update(self, truth: Truth) -> Sample | None:
+        if not self.schedule.due(truth.time_us):
+            return None
+        dt = self.schedule.period_s
+        body = np.einsum("nji,nj->ni", quaternion_to_matrix(truth.attitude), self.field_ned(truth))
+        value = (body + np.asarray(self.config.hard_iron) + self.bias.advance(dt)
+                 + (self.config.noise_density / np.sqrt(dt)) * self.white.draw())
+        return Sample(truth.time_us, self.instance, value)

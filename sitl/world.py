@@ -1,0 +1,92 @@
+"""A world: vehicles, their environment and their sensors, on the simulation's one clock.
+
+Each step: the wind model gives the air each vehicle flies in; the ISA density feeds the rotor
+model of vehicles that enable density scaling; the core advances; then every sensor sees the
+new truth and the ones that are due produce samples. Time is the `Simulation`'s (integer µs);
+nothing here keeps another clock.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from sitl.env import EnvironmentConfig, MagneticField, Wind, atmosphere, wgs84_gravity
+from sitl.model import params as P
+from sitl.sensors.base import Streams, Truth
+from sitl.sensors.suite import Readings, SensorSuite
+from sitl.simulation import Simulation
+from sitl.vehicle import Vehicle, load_vehicle
+
+
+class World:
+    """N vehicles of one kind with environment and sensors; `step` returns the due samples."""
+
+    def __init__(
+        self,
+        vehicle: str | dict[str, Any] | Vehicle = "iris",
+        count: int = 1,
+        *,
+        seed: int | list[int] = 0,
+        environment: EnvironmentConfig | None = None,
+        dt_us: int = 4000,
+        overrides: dict[str, Any] | None = None,
+        **simulation: Any,
+    ) -> None:
+        self.vehicle = load_vehicle(vehicle, overrides)
+        self.environment = environment or EnvironmentConfig()
+        params = self.vehicle.params()
+        home = self.environment.home
+        if self.environment.gravity == "wgs84":
+            params.vehicle[:, P.GRAVITY] = float(wgs84_gravity(home.latitude_deg, home.altitude_m))
+        self.sim = Simulation(self.vehicle, count, dt_us=dt_us, params=params, **simulation)
+        self.count = count
+        self.seed = seed
+        self.magnetic = MagneticField(self.environment.date_decimal_year)
+        self._density_scaling = bool(self.vehicle.aero.density_scaling)
+        self._start_sensors()
+
+    def _start_sensors(self) -> None:
+        self.streams = Streams(self.seed, self.count)
+        self.wind_model = Wind(self.environment.wind, self.streams, self.count)
+        self.sensors = SensorSuite(self.vehicle.sensors, self.streams, self.count, self.magnetic)
+        self.wind = np.zeros((self.count, 3))
+        self.readings: Readings = self.sensors.update(self.truth())
+
+    def reset(self, **initial: Any) -> None:
+        """Back to t = 0 from a new initial state (see `State.initial`), sensors and wind restarted
+        from the same seeds: a reset world replays bit for bit."""
+        self.sim.reset(**initial)
+        self._start_sensors()
+
+    @property
+    def time_us(self) -> int:
+        return self.sim.time_us
+
+    def truth(self) -> Truth:
+        s = self.sim.state
+        return Truth(
+            time_us=self.sim.time_us,
+            position=s.position,
+            velocity=s.velocity,
+            attitude=s.attitude,
+            body_rate=s.body_rate,
+            specific_force=self.sim.outputs.specific_force,
+            rotor_speed=s.rotor_speed,
+            wind=self.wind,
+            home=self.environment.home,
+            ground_down=np.broadcast_to(self.sim.params.vehicle[:, P.GROUND_DOWN], (self.count,)),
+        )
+
+    def step(self, actuators: Any = None, *, rotor_speeds: Any = None) -> Readings:
+        """One step of the simulation with the environment's wind and air; then the sensors."""
+        s = self.sim.state
+        self.wind = self.wind_model.sample(self.sim.time_us, self.sim.dt_us * 1e-6, s.position, s.velocity,
+                                           self.environment.home.altitude_m)
+        density = None
+        if self._density_scaling:
+            density = atmosphere.density(self.environment.home.altitude_m - s.position[:, 2])
+        self.sim.step(actuators, rotor_speeds=rotor_speeds, wind=self.wind, air_density=density)
+        self.readings = self.sensors.update(self.truth())
+        return self.readings
