@@ -166,10 +166,11 @@ class Simulation:
 
     def _environment(self, value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
         array = np.asarray(value, dtype=float)
-        try:
-            array = np.ascontiguousarray(np.broadcast_to(array, shape))
-        except ValueError:
-            raise CommandError(f"{what} must broadcast to {shape}, got shape {array.shape}") from None
+        if array.shape != shape or not array.flags.c_contiguous:
+            try:
+                array = np.ascontiguousarray(np.broadcast_to(array, shape))
+            except ValueError:
+                raise CommandError(f"{what} must broadcast to {shape}, got shape {array.shape}") from None
         if not np.isfinite(array).all():
             self.rejections.reject(f"non-finite {what}", "using calm air at the reference density")
             return self._zero_wind if what == "wind" else self._reference_density

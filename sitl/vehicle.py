@@ -330,7 +330,7 @@ def _parse(data: dict[str, Any], source: str) -> Vehicle:
         )
         bs.finish()
 
-    from sitl.sensors.suite import SensorsConfig  # noqa: PLC0415 (sensors import the env and its models)
+    from sitl.sensors.suite import SensorsConfig
 
     sensors = SensorsConfig.from_section(top.table("sensors", {}))
 

@@ -43,6 +43,7 @@ class World:
         self.sim = Simulation(self.vehicle, count, dt_us=dt_us, params=params, **simulation)
         self.count = count
         self.seed = seed
+        self._ground_down = np.broadcast_to(self.sim.params.vehicle[:, P.GROUND_DOWN], (count,))
         self.magnetic = MagneticField(self.environment.date_decimal_year)
         self._density_scaling = bool(self.vehicle.aero.density_scaling)
         self._start_sensors()
@@ -76,14 +77,15 @@ class World:
             rotor_speed=s.rotor_speed,
             wind=self.wind,
             home=self.environment.home,
-            ground_down=np.broadcast_to(self.sim.params.vehicle[:, P.GROUND_DOWN], (self.count,)),
+            ground_down=self._ground_down,
         )
 
     def step(self, actuators: Any = None, *, rotor_speeds: Any = None) -> Readings:
         """One step of the simulation with the environment's wind and air; then the sensors."""
         s = self.sim.state
-        self.wind = self.wind_model.sample(self.sim.time_us, self.sim.dt_us * 1e-6, s.position, s.velocity,
-                                           self.environment.home.altitude_m)
+        self.wind = self.wind_model.sample(
+            self.sim.time_us, self.sim.dt_us * 1e-6, s.position, s.velocity, self._ground_down
+        )
         density = None
         if self._density_scaling:
             density = atmosphere.density(self.environment.home.altitude_m - s.position[:, 2])

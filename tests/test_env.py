@@ -365,7 +365,7 @@ def turbulent_run(streams: Streams, count: int, steps: int = 300) -> np.ndarray:
     config = WindConfig(velocity=(3.0, 4.0, 0.0), turbulence_w20=TURBULENCE_W20["light"])
     wind = Wind(config, streams, count)
     position, velocity = np.tile([[0.0, 0.0, -20.0]], (count, 1)), np.tile([[5.0, 0.0, 0.0]], (count, 1))
-    return np.stack([wind.sample(k * 4000, 0.004, position, velocity, HOME.altitude_m) for k in range(steps)])
+    return np.stack([wind.sample(k * 4000, 0.004, position, velocity) for k in range(steps)])
 
 
 def test_turbulence_seeded() -> None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -16,16 +18,33 @@ G = 9.80665
 HOME = Home()
 
 
-def truth(n: int, time_us: int, *, specific_force=(0.0, 0.0, -G), body_rate=(0.0, 0.0, 0.0),
-          attitude=(1.0, 0.0, 0.0, 0.0), position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
-          rotor_speed=(0.0, 0.0, 0.0, 0.0), wind=(0.0, 0.0, 0.0)) -> Truth:
+def truth(
+    n: int,
+    time_us: int,
+    *,
+    specific_force=(0.0, 0.0, -G),
+    body_rate=(0.0, 0.0, 0.0),
+    attitude=(1.0, 0.0, 0.0, 0.0),
+    position=(0.0, 0.0, 0.0),
+    velocity=(0.0, 0.0, 0.0),
+    rotor_speed=(0.0, 0.0, 0.0, 0.0),
+    wind=(0.0, 0.0, 0.0),
+) -> Truth:
     def rows(v, width):
         return np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float), (n, width)))
 
-    return Truth(time_us=time_us, position=rows(position, 3), velocity=rows(velocity, 3),
-                 attitude=rows(attitude, 4), body_rate=rows(body_rate, 3), specific_force=rows(specific_force, 3),
-                 rotor_speed=rows(rotor_speed, len(rotor_speed)), wind=rows(wind, 3), home=HOME,
-                 ground_down=np.zeros(n))
+    return Truth(
+        time_us=time_us,
+        position=rows(position, 3),
+        velocity=rows(velocity, 3),
+        attitude=rows(attitude, 4),
+        body_rate=rows(body_rate, 3),
+        specific_force=rows(specific_force, 3),
+        rotor_speed=rows(rotor_speed, len(rotor_speed)),
+        wind=rows(wind, 3),
+        home=HOME,
+        ground_down=np.zeros(n),
+    )
 
 
 def run(sensor, n: int, seconds: float, dt_us: int = 4000, **kw) -> list:
@@ -67,8 +86,7 @@ def test_imu_white_noise_matches_the_density_by_allan_deviation() -> None:
 
 def test_imu_bias_variance_grows_as_configured() -> None:
     """Gauss–Markov bias alone: Var b(t) = σ_rw² τ/2 (1 − e^(−2t/τ)), across 3000 vehicles."""
-    config = quiet_imu(gyro_noise_density=0.0, accel_noise_density=0.0, gyro_random_walk=1e-3,
-                       gyro_bias_tau_s=20.0)
+    config = quiet_imu(gyro_noise_density=0.0, accel_noise_density=0.0, gyro_random_walk=1e-3, gyro_bias_tau_s=20.0)
     n = 3000
     sensor = imu.Imu(config, Streams(2, n), n)
     samples = run(sensor, n, 10.0, body_rate=(0.0, 0.0, 0.0))
@@ -101,7 +119,7 @@ def test_resting_imu_reads_minus_g_on_z_and_zero_rate() -> None:
 def test_imu_samples_never_repeat_bit_for_bit() -> None:
     """PX4 marks a sensor STALE when consecutive samples are bit-identical."""
     samples = run(imu.Imu(imu.Config(), Streams(5), 1), 1, 2.0)
-    for a, b in zip(samples[:-1], samples[1:], strict=True):
+    for a, b in itertools.pairwise(samples):
         assert not np.any(a.accel == b.accel) and not np.any(a.gyro == b.gyro)
 
 
@@ -178,7 +196,8 @@ def test_mag_rotates_into_the_body() -> None:
     config = magnetometer.Config(noise_density=0.0, random_walk=0.0, hard_iron=(0.01, -0.02, 0.03))
     level = magnetometer.Magnetometer(config, Streams(1), 1).update(truth(1, 0))
     yawed = magnetometer.Magnetometer(config, Streams(1), 1).update(
-        truth(1, 0, attitude=euler_to_quaternion([0.0, 0.0, np.pi / 2])))
+        truth(1, 0, attitude=euler_to_quaternion([0.0, 0.0, np.pi / 2]))
+    )
     m0 = level.field[0] - config.hard_iron
     m1 = yawed.field[0] - config.hard_iron
     # heading east: the body's x axis points east, so north appears on −y

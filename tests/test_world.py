@@ -26,8 +26,9 @@ def flatten(readings: list) -> np.ndarray:
         for group in (r.imu, r.baro, r.mag):
             for s in group:
                 if s is not None:
-                    values.extend(np.ravel(getattr(s, f)) for f in ("accel", "gyro", "pressure_pa", "field")
-                                  if hasattr(s, f))
+                    values.extend(
+                        np.ravel(getattr(s, f)) for f in ("accel", "gyro", "pressure_pa", "field") if hasattr(s, f)
+                    )
         if r.gps is not None:
             values.append(np.ravel(r.gps.lat_deg))
             values.append(np.ravel(r.gps.lon_deg))

@@ -23,8 +23,10 @@ class Home:
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.latitude_deg <= 90.0 and -180.0 <= self.longitude_deg <= 180.0):
-            raise ValueError(f"home must be latitude in [-90, 90] and longitude in [-180, 180], got "
-                             f"{self.latitude_deg}, {self.longitude_deg}")
+            raise ValueError(
+                f"home must be latitude in [-90, 90] and longitude in [-180, 180], got "
+                f"{self.latitude_deg}, {self.longitude_deg}"
+            )
         if not np.isfinite(self.altitude_m):
             raise ValueError(f"home altitude must be finite, got {self.altitude_m}")
 
@@ -32,8 +34,9 @@ class Home:
 def ned_to_geodetic(ned: np.ndarray, home: Home) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(latitude °, longitude °, altitude m MSL) of NED points (…, 3) relative to `home`."""
     ned = np.asarray(ned, dtype=float)
-    lat, lon, alt = pymap3d.ned2geodetic(ned[..., 0], ned[..., 1], ned[..., 2], home.latitude_deg,
-                                         home.longitude_deg, home.altitude_m)
+    lat, lon, alt = pymap3d.ned2geodetic(
+        ned[..., 0], ned[..., 1], ned[..., 2], home.latitude_deg, home.longitude_deg, home.altitude_m
+    )
     return np.asarray(lat), np.asarray(lon), np.asarray(alt)
 
 

@@ -347,14 +347,12 @@ class Wind:
         dt_s: float,
         position_ned: np.ndarray,
         velocity_ned: np.ndarray,
-        home_altitude_m: float = 0.0,
         ground_down: np.ndarray | float = 0.0,
     ) -> np.ndarray:
         """Wind (N, 3) NED m/s at sim time `time_us`, advancing the turbulence by `dt_s` (the time
         since the previous call). Height above ground = ground_down − position down (flat ground at
-        NED down `ground_down`, 0 = home level). `home_altitude_m` (MSL of home) is accepted for the
-        interface but unused: the low-altitude Dryden model depends on height above ground only."""
-        del home_altitude_m
+        NED down `ground_down`, 0 = home level): the low-altitude Dryden model depends on height above
+        ground only."""
         mean = self.mean(time_us)
         if self.turbulence is None:
             return np.broadcast_to(mean, (self.count, 3)).copy()

@@ -69,3 +69,15 @@ def angular_acceleration(vp, j, p, q, r, mx, my, mz, hx, hy, hz):
 def yaw_of(qw, qx, qy, qz):
     """ZYX yaw ψ of a body→NED quaternion."""
     return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+@njit
+def rotate_batch(q, v, to_body):
+    """R(q) v (or Rᵀ(q) v with `to_body`) for quaternions (N, 4) and vectors (N, 3)."""
+    out = np.empty_like(v)
+    for i in range(v.shape[0]):
+        sign = -1.0 if to_body else 1.0
+        out[i, 0], out[i, 1], out[i, 2] = rotate_body_to_ned(
+            q[i, 0], sign * q[i, 1], sign * q[i, 2], sign * q[i, 3], v[i, 0], v[i, 1], v[i, 2]
+        )
+    return out

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from sitl.model import layout as L
+from sitl.model.rigid_body import rotate_batch
 
 
 class StateError(ValueError):
@@ -170,3 +171,13 @@ def euler_to_quaternion(angles: np.ndarray) -> np.ndarray:
         ],
         -1,
     )
+
+
+def rotate_to_body(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rᵀ(q) v for quaternions (N, 4) and NED vectors (N, 3) (the core's own rotation)."""
+    return rotate_batch(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float), True)
+
+
+def rotate_to_ned(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R(q) v for quaternions (N, 4) and body vectors (N, 3)."""
+    return rotate_batch(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float), False)

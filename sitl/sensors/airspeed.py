@@ -14,7 +14,7 @@ import numpy as np
 
 from sitl.config import Section
 from sitl.env import atmosphere
-from sitl.model.state import quaternion_to_matrix
+from sitl.model.state import rotate_to_body
 from sitl.sensors.base import Schedule, Streams, Truth
 
 
@@ -61,7 +61,7 @@ class Airspeed:
     def update(self, truth: Truth) -> Sample | None:
         if not self.schedule.due(truth.time_us):
             return None
-        air = np.einsum("nji,nj->ni", quaternion_to_matrix(truth.attitude), truth.velocity - truth.wind)
+        air = rotate_to_body(truth.attitude, truth.velocity - truth.wind)
         rho = atmosphere.density(truth.home.altitude_m - truth.position[:, 2])
         dp = 0.5 * rho * air[:, 0] * np.abs(air[:, 0]) + self.config.offset_pa
         return Sample(truth.time_us, self.instance, dp + self.config.noise_pa * self.white.draw()[:, 0])

@@ -67,8 +67,7 @@ class Barometer:
         self.schedule = Schedule(config.rate_hz)
         self.white = streams.normal(self.name, instance, "white", 1)
         self.temperature_noise = streams.normal(self.name, instance, "temperature", 1)
-        self.drift = GaussMarkov(streams.normal(self.name, instance, "drift", 1), config.drift_pa,
-                                 config.drift_tau_s)
+        self.drift = GaussMarkov(streams.normal(self.name, instance, "drift", 1), config.drift_pa, config.drift_tau_s)
 
     def update(self, truth: Truth) -> Sample | None:
         if not self.schedule.due(truth.time_us):
@@ -77,7 +76,10 @@ class Barometer:
         altitude = truth.home.altitude_m - truth.position[:, 2]
         drift = self.drift.advance(self.schedule.period_s)[:, 0]
         pressure = atmosphere.pressure(altitude) + drift + c.noise_pa * self.white.draw()[:, 0]
-        temperature = (atmosphere.temperature(altitude) - 273.15 + c.temperature_offset_c
-                       + c.temperature_noise_c * self.temperature_noise.draw()[:, 0])
-        return Sample(truth.time_us, self.instance, pressure, atmosphere.altitude_from_pressure(pressure),
-                      temperature)
+        temperature = (
+            atmosphere.temperature(altitude)
+            - 273.15
+            + c.temperature_offset_c
+            + c.temperature_noise_c * self.temperature_noise.draw()[:, 0]
+        )
+        return Sample(truth.time_us, self.instance, pressure, atmosphere.altitude_from_pressure(pressure), temperature)

@@ -81,6 +81,10 @@ class Streams:
     def normal(self, sensor: str, instance: int, channel: str, width: int) -> NormalStream:
         return NormalStream(self.generators(sensor, instance, channel), width)
 
+    def normal_once(self, sensor: str, instance: int, channel: str, width: int) -> np.ndarray:
+        """One (N, width) draw of standard normals, for values fixed at start (turn-on biases)."""
+        return np.stack([g.standard_normal(width) for g in self.generators(sensor, instance, channel)])
+
 
 class NormalStream:
     """Standard normal draws, (N, width) per call, refilled in blocks per vehicle."""
@@ -89,7 +93,8 @@ class NormalStream:
         self._generators = generators
         self.width = width
         n = len(generators)
-        self._block = max(1, min(256, 65_536 // max(1, n * width)))
+        # up to 256 samples ahead, within ~2 MB per stream (a refill costs ~1.5 µs per vehicle)
+        self._block = max(1, min(256, 262_144 // max(1, n * width)))
         self._buffer = np.empty((n, self._block, width))
         self._next = self._block
 
@@ -143,19 +148,26 @@ class GaussMarkov:
     σ_rw² t; its steady-state standard deviation is σ_rw √(τ/2). τ = inf gives a pure random walk.
     """
 
-    def __init__(self, stream: NormalStream, random_walk: float | np.ndarray, tau_s: float,
-                 initial: np.ndarray | None = None) -> None:
+    def __init__(
+        self, stream: NormalStream, random_walk: float | np.ndarray, tau_s: float, initial: np.ndarray | None = None
+    ) -> None:
         self.stream = stream
         self.random_walk = np.asarray(random_walk, dtype=float)
         self.tau_s = float(tau_s)
         n = len(stream.uniform_generators())
         self.value = np.zeros((n, stream.width)) if initial is None else np.array(initial, dtype=float)
+        self._dt = -1.0  # φ and the noise gain, recomputed only when the sample period changes
+        self._phi = self._scale = 0.0
+        self._gain = np.zeros(())
 
     def advance(self, dt_s: float) -> np.ndarray:
-        if np.isinf(self.tau_s):
-            phi, scale = 1.0, np.sqrt(dt_s)
-        else:
-            phi = np.exp(-dt_s / self.tau_s)
-            scale = np.sqrt(self.tau_s / 2.0 * -np.expm1(-2.0 * dt_s / self.tau_s))
-        self.value = phi * self.value + self.random_walk * scale * self.stream.draw()
+        if dt_s != self._dt:
+            self._dt = dt_s
+            if np.isinf(self.tau_s):
+                self._phi, self._scale = 1.0, np.sqrt(dt_s)
+            else:
+                self._phi = float(np.exp(-dt_s / self.tau_s))
+                self._scale = float(np.sqrt(self.tau_s / 2.0 * -np.expm1(-2.0 * dt_s / self.tau_s)))
+            self._gain = self.random_walk * self._scale
+        self.value = self._phi * self.value + self._gain * self.stream.draw()
         return self.value

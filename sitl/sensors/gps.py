@@ -25,9 +25,10 @@ Model, per vehicle and axis (NED), at each sample time t (rate `rate_hz` of sim 
   distribution (`bias_init = "stationary"`, realistic for a receiver that has been on) or at zero
   (`"zero"`, as Gazebo does), in which case Var b_k = σ_b² (1 − e^(−2 t_k/τ)).
   Gazebo's own figures (random walk 2.0 / 4.0, τ 60 s) read as σ_rw give σ_b = σ_rw √(τ/2) ≈ 11 m
-  and 22 m; read as σ_b they fail PX4's pre-arm drift check (EKF2_REQ_HDRIFT 0.1 m/s on a 10 s
-  low-pass of the position derivative: a 2 m, 60 s bias drifts ≈ 0.1 m/s per axis). Defaults
-  here (0.5 m / 1.0 m, τ 60 s, white 5 cm / 10 cm) keep the drift metric ≈ 0.03 m/s at rest.
+  and 22 m; read as σ_b they trip PX4's pre-arm drift check (EKF2_REQ_HDRIFT 0.1 m/s on a 10 s
+  low-pass of the position derivative, at rest): running that filter on this model, 2 m / 4 m
+  gives ≈ 0.05 m/s per axis and exceeds the horizontal limit ≈ 10 % of the time. The defaults
+  here (0.5 m / 1.0 m, τ 60 s, white 5 cm / 10 cm) give ≈ 0.02 m/s per axis, essentially never.
 - **Accuracy figures.** eph_m = k_dop·√(σ_w,xy² + σ_b,xy²) and epv_m = k_dop·√(σ_w,z² + σ_b,z²):
   the 1-σ error per horizontal axis and vertically, which is how PX4's EKF uses them (as the
   position observation noise per axis). Defaults: eph 0.50 m, epv 1.00 m (PX4 wants eph ≤ 3 m,
@@ -45,8 +46,9 @@ next sample, not through the delay line, as a receiver's status does):
 `lose_fix` / `restore_fix`, `set_satellites(n)`, `jump(offset_ned)` (adds a persistent offset,
 like a multipath jump) / `clear_jump`. Without a fix: fix_type = GPS_FIX_TYPE_NO_FIX, satellites
 as counted (0 after `lose_fix`), eph = epv = inf (UINT16_MAX on the wire), and lat/lon/alt,
-velocity, speed and course hold the last values reported with a fix. Random draws happen at every
-sample whatever the events, so an event never shifts later noise.
+velocity, speed and course hold the last values reported with a fix (a vehicle that never had
+one reports the computed solution). Random draws happen at every sample whatever the events, so
+an event never shifts later noise.
 """
 
 from __future__ import annotations

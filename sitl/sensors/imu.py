@@ -88,17 +88,30 @@ def _skew(v: np.ndarray) -> np.ndarray:
 class _Axis3:
     """One triad (accelerometer or gyroscope) of one instance."""
 
-    def __init__(self, kind: str, streams: Streams, count: int, instance: int, density: float, walk: float,
-                 tau: float, turn_on: float, limit: float, scale: float, misalign: float, vibration: float) -> None:
+    def __init__(
+        self,
+        kind: str,
+        streams: Streams,
+        count: int,
+        instance: int,
+        density: float,
+        walk: float,
+        tau: float,
+        turn_on: float,
+        limit: float,
+        scale: float,
+        misalign: float,
+        vibration: float,
+    ) -> None:
         name = f"imu.{kind}"
         self.density = density
         self.limit = limit
         self.vibration = vibration
         self.white = streams.normal(name, instance, "white", 3)
-        initial = turn_on * streams.normal(name, instance, "turn_on", 3).draw().copy()
+        initial = turn_on * streams.normal_once(name, instance, "turn_on", 3)
         self.bias = GaussMarkov(streams.normal(name, instance, "bias", 3), walk, tau, initial)
-        s = streams.normal(name, instance, "scale", 3).draw() * scale
-        m = streams.normal(name, instance, "misalignment", 3).draw() * misalign
+        s = streams.normal_once(name, instance, "scale", 3) * scale
+        m = streams.normal_once(name, instance, "misalignment", 3) * misalign
         self.matrix = None
         if scale > 0.0 or misalign > 0.0:
             self.matrix = (np.eye(3) + np.einsum("ni,ij->nij", s, np.eye(3))) @ (np.eye(3) + _skew(m))
@@ -110,7 +123,7 @@ class _Axis3:
         if self.matrix is not None:
             value = np.einsum("nij,nj->ni", self.matrix, value)
         value = value + (self.density / np.sqrt(dt)) * self.white.draw()
-        return np.clip(value, -self.limit, self.limit)
+        return np.minimum(np.maximum(value, -self.limit), self.limit)
 
 
 class Imu:
@@ -123,12 +136,34 @@ class Imu:
         self.instance = instance
         self.schedule = Schedule(config.rate_hz)
         c = config
-        self.accel = _Axis3("accel", streams, count, instance, c.accel_noise_density, c.accel_random_walk,
-                            c.accel_bias_tau_s, c.accel_turn_on_bias, c.accel_range, c.scale_factor,
-                            c.misalignment, c.vibration_accel)
-        self.gyro = _Axis3("gyro", streams, count, instance, c.gyro_noise_density, c.gyro_random_walk,
-                           c.gyro_bias_tau_s, c.gyro_turn_on_bias, c.gyro_range, c.scale_factor,
-                           c.misalignment, c.vibration_gyro)
+        self.accel = _Axis3(
+            "accel",
+            streams,
+            count,
+            instance,
+            c.accel_noise_density,
+            c.accel_random_walk,
+            c.accel_bias_tau_s,
+            c.accel_turn_on_bias,
+            c.accel_range,
+            c.scale_factor,
+            c.misalignment,
+            c.vibration_accel,
+        )
+        self.gyro = _Axis3(
+            "gyro",
+            streams,
+            count,
+            instance,
+            c.gyro_noise_density,
+            c.gyro_random_walk,
+            c.gyro_bias_tau_s,
+            c.gyro_turn_on_bias,
+            c.gyro_range,
+            c.scale_factor,
+            c.misalignment,
+            c.vibration_gyro,
+        )
         self._vibrating = c.vibration_accel > 0.0 or c.vibration_gyro > 0.0
         self._phase: np.ndarray | None = None
         self._phase_stream = streams.generators("imu.vibration", instance, "phase")
@@ -142,9 +177,14 @@ class Imu:
             self._phase = np.array([g.uniform(0.0, 2 * np.pi, omega.shape[1]) for g in self._phase_stream])
         self._phase = np.mod(self._phase + omega * dt, 2 * np.pi)
         amplitude = (omega / 1000.0) ** 2
-        return np.stack([np.sum(amplitude * np.cos(self._phase), axis=1),
-                         np.sum(amplitude * np.sin(self._phase), axis=1),
-                         np.zeros(omega.shape[0])], axis=1)
+        return np.stack(
+            [
+                np.sum(amplitude * np.cos(self._phase), axis=1),
+                np.sum(amplitude * np.sin(self._phase), axis=1),
+                np.zeros(omega.shape[0]),
+            ],
+            axis=1,
+        )
 
     def update(self, truth: Truth) -> Sample | None:
         if not self.schedule.due(truth.time_us):

@@ -17,7 +17,7 @@ import numpy as np
 from sitl.config import Section
 from sitl.env.geodesy import ned_to_geodetic
 from sitl.env.magnetic import MagneticField
-from sitl.model.state import quaternion_to_matrix
+from sitl.model.state import rotate_to_body
 from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth
 
 
@@ -57,15 +57,15 @@ class Sample:
 class Magnetometer:
     name = "mag"
 
-    def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0,
-                 model: MagneticField | None = None) -> None:
+    def __init__(
+        self, config: Config, streams: Streams, count: int, instance: int = 0, model: MagneticField | None = None
+    ) -> None:
         self.config = config
         self.instance = instance
         self.schedule = Schedule(config.rate_hz)
         self.model = model or MagneticField()
         self.white = streams.normal(self.name, instance, "white", 3)
-        self.bias = GaussMarkov(streams.normal(self.name, instance, "bias", 3), config.random_walk,
-                                config.bias_tau_s)
+        self.bias = GaussMarkov(streams.normal(self.name, instance, "bias", 3), config.random_walk, config.bias_tau_s)
         self._field_ned: np.ndarray | None = None
         self._field_due_us = 0
 
@@ -81,7 +81,11 @@ class Magnetometer:
         if not self.schedule.due(truth.time_us):
             return None
         dt = self.schedule.period_s
-        body = np.einsum("nji,nj->ni", quaternion_to_matrix(truth.attitude), self.field_ned(truth))
-        value = (body + np.asarray(self.config.hard_iron) + self.bias.advance(dt)
-                 + (self.config.noise_density / np.sqrt(dt)) * self.white.draw())
+        body = rotate_to_body(truth.attitude, self.field_ned(truth))
+        value = (
+            body
+            + np.asarray(self.config.hard_iron)
+            + self.bias.advance(dt)
+            + (self.config.noise_density / np.sqrt(dt)) * self.white.draw()
+        )
         return Sample(truth.time_us, self.instance, value)

@@ -43,10 +43,10 @@ from typing import Any
 import numpy as np
 
 from sitl.config import Section
+from sitl.model._jit import njit
 from sitl.sensors.base import Schedule, Streams, Truth
-from sitl.sensors.rangefinder import beam_distance
+from sitl.sensors.rangefinder import MIN_COSINE
 
-DOWN = np.array([0.0, 0.0, 1.0])
 UNKNOWN_DISTANCE = -1.0
 
 
@@ -136,51 +136,54 @@ class OpticalFlow:
         self._flow_noise = streams.normal(self.name, instance, "flow", 2)
         self._gyro_noise = streams.normal(self.name, instance, "gyro", 3)
         self._lit = np.ones(count, dtype=bool)
-        self._previous: tuple[int, np.ndarray, np.ndarray, np.ndarray] | None = None  # t, flow rate, gyro, ok
+        self._previous_us: int | None = None
         self._start_us = 0
-        self._flow = np.zeros((count, 2))
+        self._rate_flow = np.zeros((count, 2))  # rates at the previous step (trapezoid)
+        self._rate_gyro = np.zeros((count, 3))
+        self._flow = np.zeros((count, 2))  # integrals since the interval started
         self._gyro = np.zeros((count, 3))
-        self._valid = np.ones(count, dtype=bool)
+        self._valid = np.ones(count, dtype=bool)  # flow valid at every step of the interval
+        self._ok = np.zeros(count, dtype=bool)  # flow valid at the latest step
+        self._distance = np.full(count, np.inf)  # range along the optical axis at the latest step
 
     def set_lighting(self, ok: bool, mask: np.ndarray | None = None) -> None:
         """Lighting on (True) or too dark for flow (False) from the next step on."""
         self._lit[_mask(mask, self.count)] = bool(ok)
 
-    def _rates(self, truth: Truth) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        c = self.config
-        d = beam_distance(truth, DOWN)
-        ok = (d >= c.min_range_m) & (d <= c.max_range_m) & self._lit
-        rotation = truth.rotation()
-        v = np.einsum("nji,nj->ni", rotation, truth.velocity)  # Rᵀ v_NED, body FRD
-        omega = np.asarray(truth.body_rate, dtype=float)
-        inv_d = np.where(ok, 1.0 / np.where(ok, d, 1.0), 0.0)
-        flow = np.stack([omega[:, 0] - v[:, 1] * inv_d, omega[:, 1] + v[:, 0] * inv_d], axis=-1)
-        return np.where(ok[:, None], flow, 0.0), omega.copy(), ok, d
-
     def update(self, truth: Truth) -> Sample | None:
-        flow_rate, gyro_rate, ok, d = self._rates(truth)
         due = self.schedule.due(truth.time_us)
-        if self._previous is None:
-            self._previous = (truth.time_us, flow_rate, gyro_rate, ok)
+        first = self._previous_us is None
+        dt = 0.0 if first else (truth.time_us - self._previous_us) * 1e-6
+        self._previous_us = truth.time_us
+        c = self.config
+        _integrate(
+            np.ascontiguousarray(truth.attitude, dtype=float),
+            np.ascontiguousarray(truth.velocity, dtype=float),
+            np.ascontiguousarray(truth.body_rate, dtype=float),
+            np.ascontiguousarray(truth.position, dtype=float),
+            np.ascontiguousarray(np.broadcast_to(truth.ground_down, (self.count,)), dtype=float),
+            self._lit,
+            c.min_range_m,
+            c.max_range_m,
+            dt,
+            self._rate_flow,
+            self._rate_gyro,
+            self._flow,
+            self._gyro,
+            self._valid,
+            self._ok,
+            self._distance,
+        )
+        if first:  # the first call only starts the integration
             self._start_us = truth.time_us
-            self._valid = ok.copy()
             return None
-        t0, flow0, gyro0, _ = self._previous
-        dt = (truth.time_us - t0) * 1e-6
-        self._flow += 0.5 * (flow0 + flow_rate) * dt
-        self._gyro += 0.5 * (gyro0 + gyro_rate) * dt
-        self._valid &= ok
-        self._previous = (truth.time_us, flow_rate, gyro_rate, ok)
         if not due:
             return None
-        c = self.config
         interval_us = truth.time_us - self._start_us
         interval = interval_us * 1e-6
-        flow_noise = self._flow_noise.draw() * (c.flow_noise_rad_s * interval)
-        gyro_noise = self._gyro_noise.draw() * (c.gyro_noise_rad_s * interval)
-        flow = self._flow + flow_noise
-        gyro = self._gyro + gyro_noise
-        mean_rate = np.linalg.norm(flow, axis=1) / interval if interval > 0 else np.zeros(self.count)
+        flow = self._flow + self._flow_noise.draw() * (c.flow_noise_rad_s * interval)
+        gyro = self._gyro + self._gyro_noise.draw() * (c.gyro_noise_rad_s * interval)
+        mean_rate = np.hypot(flow[:, 0], flow[:, 1]) / interval if interval > 0 else np.zeros(self.count)
         valid = self._valid & (mean_rate <= c.max_rate_rad_s)
         sample = Sample(
             time_us=truth.time_us,
@@ -188,15 +191,53 @@ class OpticalFlow:
             integration_time_us=int(interval_us),
             integrated_flow=np.where(valid[:, None], flow, 0.0),
             integrated_gyro=gyro,
-            distance_m=np.where(ok, d, UNKNOWN_DISTANCE),
+            distance_m=np.where(self._ok, self._distance, UNKNOWN_DISTANCE),
             quality=np.where(valid, c.quality, 0),
             temperature_c=c.temperature_c,
         )
-        self._flow = np.zeros((self.count, 2))
-        self._gyro = np.zeros((self.count, 3))
-        self._valid = ok.copy()
+        self._flow[:] = 0.0
+        self._gyro[:] = 0.0
+        self._valid[:] = self._ok
         self._start_us = truth.time_us
         return sample
+
+
+@njit
+def _integrate(attitude, velocity, body_rate, position, ground_down, lit, lo, hi, dt,
+               rate_flow, rate_gyro, flow, gyro, valid, ok, distance):  # fmt: skip
+    """One physics step of every vehicle: trapezoid of the flow and gyro rates into the integrals.
+
+    rate_flow/rate_gyro hold the previous step's rates on entry and this step's on exit; ok and
+    distance receive this step's validity and range along the optical axis (body +z).
+    """
+    for i in range(attitude.shape[0]):
+        w, x, y, z = attitude[i, 0], attitude[i, 1], attitude[i, 2], attitude[i, 3]
+        # R(q) body → NED, the entries needed: v_body = Rᵀ v_NED (x, y) and (R e_z)·e_down
+        r00 = 1.0 - 2.0 * (y * y + z * z)
+        r01 = 2.0 * (x * y - w * z)
+        r10 = 2.0 * (x * y + w * z)
+        r11 = 1.0 - 2.0 * (x * x + z * z)
+        r20 = 2.0 * (x * z - w * y)
+        r21 = 2.0 * (y * z + w * x)
+        r22 = 1.0 - 2.0 * (x * x + y * y)
+        vn, ve, vd = velocity[i, 0], velocity[i, 1], velocity[i, 2]
+        v_x = r00 * vn + r10 * ve + r20 * vd
+        v_y = r01 * vn + r11 * ve + r21 * vd
+        height = ground_down[i] - position[i, 2]
+        d = height / r22 if (r22 > MIN_COSINE and height >= 0.0) else np.inf
+        good = lit[i] and lo <= d <= hi
+        fx = body_rate[i, 0] - v_y / d if good else 0.0
+        fy = body_rate[i, 1] + v_x / d if good else 0.0
+        flow[i, 0] += 0.5 * (rate_flow[i, 0] + fx) * dt
+        flow[i, 1] += 0.5 * (rate_flow[i, 1] + fy) * dt
+        rate_flow[i, 0] = fx
+        rate_flow[i, 1] = fy
+        for k in range(3):
+            gyro[i, k] += 0.5 * (rate_gyro[i, k] + body_rate[i, k]) * dt
+            rate_gyro[i, k] = body_rate[i, k]
+        valid[i] = valid[i] and good
+        ok[i] = good
+        distance[i] = d
 
 
 def to_mavlink_fields(sample: Sample, i: int) -> dict[str, Any]:

@@ -99,8 +99,8 @@ class Config:
             raise ValueError("rangefinder noise_m and noise_per_m must be ≥ 0")
         if self.type not in TYPES:
             raise ValueError(f"rangefinder type must be one of {tuple(TYPES)}, got {self.type!r}")
-        norm = float(np.linalg.norm(self.axis))
-        if len(self.axis) != 3 or not np.isfinite(norm) or norm == 0:
+        norm = float(np.linalg.norm(self.axis)) if len(self.axis) == 3 else 0.0
+        if not np.isfinite(norm) or norm == 0:
             raise ValueError(f"rangefinder axis must be a non-zero 3-vector, got {self.axis}")
         object.__setattr__(self, "axis", tuple(float(a) / norm for a in self.axis))
 
@@ -151,8 +151,10 @@ class Sample:
 
 def beam_distance(truth: Truth, axis: np.ndarray) -> np.ndarray:
     """Distance (N,) along the body axis to the flat ground at `truth.ground_down`; inf if none."""
-    rotation = truth.rotation()  # (N, 3, 3) body → NED
-    cosine = rotation[:, 2, :] @ np.asarray(axis, dtype=float)  # (R e)·e_down
+    w, x, y, z = np.asarray(truth.attitude, dtype=float).T
+    e = np.asarray(axis, dtype=float)
+    # (R e)·e_down with the third row of R(q): [2(xz − wy), 2(yz + wx), 1 − 2(x² + y²)]
+    cosine = 2.0 * (x * z - w * y) * e[0] + 2.0 * (y * z + w * x) * e[1] + (1.0 - 2.0 * (x * x + y * y)) * e[2]
     height = np.asarray(truth.ground_down, dtype=float) - truth.position[:, 2]
     hits = (cosine > MIN_COSINE) & (height >= 0.0)
     return np.where(hits, height / np.where(hits, cosine, 1.0), np.inf)

@@ -15,7 +15,7 @@ from sitl.env.magnetic import MagneticField
 from sitl.sensors import airspeed, barometer, gps, imu, magnetometer, optical_flow, rangefinder
 from sitl.sensors.base import Schedule, Streams, Truth
 
-__all__ = ["Readings", "SensorSuite", "SensorsConfig", "Streams", "Truth", "Schedule"]
+__all__ = ["Readings", "Schedule", "SensorSuite", "SensorsConfig", "Streams", "Truth"]
 
 # table name in the vehicle file → (module, sensor class, on by default)
 KINDS: dict[str, tuple[Any, str, bool]] = {
@@ -77,8 +77,9 @@ class Readings:
 class SensorSuite:
     """Every fitted sensor of N vehicles, each on its own schedule and random streams."""
 
-    def __init__(self, config: SensorsConfig, streams: Streams, count: int,
-                 magnetic: MagneticField | None = None) -> None:
+    def __init__(
+        self, config: SensorsConfig, streams: Streams, count: int, magnetic: MagneticField | None = None
+    ) -> None:
         self.config = config
         self.count = count
         self.magnetic = magnetic or MagneticField()
