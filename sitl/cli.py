@@ -152,6 +152,8 @@ def sensors_show(args: argparse.Namespace) -> int:
         print(f"\n  {head:<14} {rate:g} Hz" if rate is not None else f"\n  {head}")
         for key, value in values.items():
             shown = f"{value:.6g}" if isinstance(value, float) else str(value)
+            if key.endswith("noise_density") and rate is not None:
+                shown += f"  (/√Hz; σ per sample {value * rate**0.5:.3g})"
             print(f"    {key:<28} {shown}")
     missing = [kind for kind in ("rangefinder", "optical_flow", "airspeed") if getattr(v.sensors, kind) is None]
     if missing:
@@ -193,23 +195,28 @@ def _speed(text: str) -> float | None:
 
 def run(args: argparse.Namespace) -> int:
     from sitl.demo import fly
-    from sitl.simulation import Simulation
+    from sitl.world import World
 
     speed = _speed(args.speed)
-    sim = Simulation(args.vehicle)
+    world = World(args.vehicle, seed=args.seed)
+    sim = world.sim
     print(
         f"sitl: {sim.vehicle.name} on the built-in demonstration flight (take off, hold "
         f"{args.altitude:g} m, land), {sim.dt_us} µs steps, speed {args.speed}. No autopilot attached."
     )
-    print(f"{'t s':>7} {'alt m':>8} {'climb m/s':>10} {'Ω rad/s':>9} {'V':>7} {'A':>7} {'SoC':>6}  state")
+    print(
+        f"{'t s':>7} {'alt m':>8} {'baro m':>8} {'gps m':>8} {'climb m/s':>10} {'Ω rad/s':>9} {'V':>7} {'A':>7} "
+        f"{'SoC':>6}  state"
+    )
     start = time.perf_counter()
-    for s in fly(sim, duration_s=args.duration, hold_m=args.altitude):
+    for s in fly(world, duration_s=args.duration, hold_m=args.altitude):
         if speed is not None:
             lag = s.time_s / speed - (time.perf_counter() - start)
             if lag > 0:
                 time.sleep(lag)
         print(
-            f"{s.time_s:>7.2f} {s.altitude_m:>8.3f} {s.climb_rate_ms:>10.3f} {s.rotor_speed:>9.1f} "
+            f"{s.time_s:>7.2f} {s.altitude_m:>8.3f} {s.baro_altitude_m:>8.2f} {s.gps_altitude_m:>8.2f} "
+            f"{s.climb_rate_ms:>10.3f} {s.rotor_speed:>9.1f} "
             f"{s.battery_voltage:>7.2f} {s.battery_current:>7.2f} {s.state_of_charge:>6.3f}  "
             f"{'landed' if s.landed else 'flying'}",
             flush=True,
@@ -231,6 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=20.0, help="sim seconds (default 20)")
     p.add_argument("--altitude", type=float, default=5.0, help="hold altitude, m (default 5)")
     p.add_argument("--speed", default="1", help="1 = real time, N = N× real time, max = as fast as possible")
+    p.add_argument("--seed", type=int, default=0, help="seed of every sensor's noise (default 0)")
     p.set_defaults(func=run)
 
     vehicle = sub.add_parser("vehicle", help="inspect vehicle definitions").add_subparsers(dest="action")

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl.simulation import Simulation
+from sitl.world import World
 
 
 @dataclass(frozen=True)
@@ -26,6 +26,8 @@ class Sample:
     battery_current: float
     state_of_charge: float
     landed: bool
+    baro_altitude_m: float  # what the barometer says, above home
+    gps_altitude_m: float  # what the GPS says, above home
 
 
 def altitude_profile(t: float, hold_m: float, duration_s: float) -> float:
@@ -36,8 +38,13 @@ def altitude_profile(t: float, hold_m: float, duration_s: float) -> float:
     return max(-0.5, hold_m - 0.7 * (t - descend_at))
 
 
-def fly(sim: Simulation, duration_s: float = 20.0, hold_m: float = 5.0, every_s: float = 1.0) -> Iterator[Sample]:
-    """Fly vehicle 0 of `sim` through `altitude_profile`, yielding a sample every `every_s`."""
+def fly(world: World, duration_s: float = 20.0, hold_m: float = 5.0, every_s: float = 1.0) -> Iterator[Sample]:
+    """Fly vehicle 0 of `world` through `altitude_profile`, yielding a sample every `every_s`.
+
+    The altitude loop closes on truth; the sensors run alongside and are reported."""
+    sim = world.sim
+    home = world.environment.home.altitude_m
+    baro = gps = float("nan")
     vehicle = sim.vehicle
     n = vehicle.rotor_count
     weight = vehicle.mass * vehicle.gravity
@@ -54,7 +61,11 @@ def fly(sim: Simulation, duration_s: float = 20.0, hold_m: float = 5.0, every_s:
         command = np.clip(vehicle.command_for_speed(np.full(n, omega)), 0.0, 1.0)
         actuators = np.zeros(vehicle.channel_count)
         actuators[[r.channel for r in vehicle.mixer.rotors]] = command
-        sim.step(actuators=actuators)
+        readings = world.step(actuators=actuators)
+        if readings.baro and readings.baro[0] is not None:
+            baro = float(readings.baro[0].pressure_altitude_m[0]) - home
+        if readings.gps is not None:
+            gps = float(readings.gps.alt_msl_m[0]) - home
         if k % report == 0 or k == steps:
             yield Sample(
                 time_s=sim.time_us * 1e-6,
@@ -65,4 +76,6 @@ def fly(sim: Simulation, duration_s: float = 20.0, hold_m: float = 5.0, every_s:
                 battery_current=float(sim.outputs.battery_current[0]),
                 state_of_charge=float(sim.state.state_of_charge[0]),
                 landed=bool(sim.state.landed[0]),
+                baro_altitude_m=baro,
+                gps_altitude_m=gps,
             )

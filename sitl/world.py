@@ -14,6 +14,7 @@ import numpy as np
 
 from sitl.env import EnvironmentConfig, MagneticField, Wind, atmosphere, wgs84_gravity
 from sitl.model import params as P
+from sitl.model.state import State
 from sitl.sensors.base import Streams, Truth
 from sitl.sensors.suite import Readings, SensorSuite
 from sitl.simulation import Simulation
@@ -64,6 +65,10 @@ class World:
     @property
     def time_us(self) -> int:
         return self.sim.time_us
+
+    @property
+    def state(self) -> State:
+        return self.sim.state
 
     def truth(self) -> Truth:
         s = self.sim.state

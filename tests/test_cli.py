@@ -30,6 +30,14 @@ def test_vehicle_list_and_show(tmp_path: Path) -> None:
     assert "allocation B⁺" in show.stdout
 
 
+def test_sensors_show_lists_rates_and_noise() -> None:
+    out = sitl("sensors", "show", "iris").stdout
+    assert "imu            250 Hz" in out
+    assert "gyro_noise_density           0.0003394  (/√Hz; σ per sample 0.00537)" in out
+    assert "gps            10 Hz" in out and "delay_s                      0.12" in out
+    assert "not fitted: rangefinder, optical_flow, airspeed" in out
+
+
 def test_px4_params_formats() -> None:
     out = sitl("vehicle", "px4-params", "iris").stdout
     assert "param set-default CA_ROTOR_COUNT 4" in out

@@ -43,6 +43,7 @@ if str(REPO) not in sys.path:  # run from a checkout without installing
     sys.path.insert(0, str(REPO))
 
 from sitl.simulation import Simulation  # noqa: E402
+from sitl.world import World  # noqa: E402
 
 DT_US = 4000
 DT = DT_US * 1e-6
@@ -185,25 +186,9 @@ def ours_runner(
     return run
 
 
-def make_sim(vehicle: str, count: int, **kw: Any) -> tuple[Simulation, str]:
-    """`Simulation(vehicle, ...)`; if the shipped config is rejected, a note and a minimal fix.
-
-    A config that fails validation only because its inertia misses the rigid-body triangle
-    inequality by rounding (RotorPy's crazyflie: Ixx + Iyy = 2.86e-5 < Izz = 2.89e-5) is run with
-    Izz lowered to Ixx + Iyy: the arithmetic per step is identical, so the timing is unaffected.
-    """
-    from sitl.config import ConfigError
-    from sitl.resources import load_named
-
-    try:
-        return Simulation(vehicle, count=count, **kw), ""
-    except ConfigError as e:
-        if "triangle inequality" not in str(e):
-            raise
-        inertia = np.array(load_named("configs", vehicle)[0]["body"]["inertia"], dtype=float)
-        inertia[2, 2] = inertia[0, 0] + inertia[1, 1]
-        note = f"{e}; ran with Izz = Ixx + Iyy = {inertia[2, 2]:.3g}"
-        return Simulation(vehicle, count=count, overrides={"body.inertia": inertia.tolist()}, **kw), note
+def make_sim(vehicle: str, count: int, *, world: bool = False, **kw: Any) -> Simulation | World:
+    """The physics alone (`Simulation`), or physics + environment + sensors (`World`)."""
+    return World(vehicle, count, seed=1, **kw) if world else Simulation(vehicle, count=count, **kw)
 
 
 def bench_ours(
@@ -217,8 +202,9 @@ def bench_ours(
     seconds: float,
     repeats: int,
     batch: bool,
+    world: bool = False,
 ) -> Row:
-    sim, config_note = make_sim(vehicle, count, dt_us=DT_US, substeps=substeps, integrator=integrator)
+    sim = make_sim(vehicle, count, world=world, dt_us=DT_US, substeps=substeps, integrator=integrator)
     hover_speed = sim.vehicle.hover_speeds()
     center = sim.vehicle.hover_commands() if kind == "actuators" else hover_speed
     frames = perturbed(center, count if batch else None)
@@ -236,7 +222,7 @@ def bench_ours(
         repeats_s=walls,
         airborne=airborne,
     )
-    notes = [config_note] if config_note else []
+    notes = []
     if not airborne:
         notes.append("vehicle left hover (landed or non-finite) during the run")
     row.note = "; ".join(notes)
@@ -449,6 +435,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         ("iris RK4, 4 substeps", {"vehicle": "iris", "count": 1, "batch": False, "substeps": 4}),
     ]
     cases += [("iris RK4 batch, (N, C) commands", {"vehicle": "iris", "count": n, "batch": True}) for n in BATCH_SIZES]
+    cases += [
+        ("iris RK4 + environment + sensors (World)", {"vehicle": "iris", "count": n, "batch": True, "world": True})
+        for n in BATCH_SIZES
+    ]
     cases.append(
         (
             "crazyflie RK4, rotor-speed commands (ours)",

@@ -120,5 +120,3 @@ def step(
         out,
     )
     return new, outputs_view(out)
-
-
