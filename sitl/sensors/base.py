@@ -171,3 +171,13 @@ class GaussMarkov:
             self._gain = self.random_walk * self._scale
         self.value = self._phi * self.value + self._gain * self.stream.draw()
         return self.value
+
+
+def vehicle_mask(mask: np.ndarray | None, count: int) -> np.ndarray:
+    """The vehicles an event applies to: a bool array (N,), or None for all of them."""
+    if mask is None:
+        return np.ones(count, dtype=bool)
+    m = np.asarray(mask)
+    if m.dtype != bool or m.shape != (count,):
+        raise ValueError(f"a vehicle mask must be a bool array of shape ({count},) or None, got {m.dtype} {m.shape}")
+    return m

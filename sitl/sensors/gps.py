@@ -62,7 +62,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.config import Section
 from sitl.env.geodesy import ned_to_geodetic
-from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth
+from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth, vehicle_mask
 
 FIX_3D = mavlink.GPS_FIX_TYPE_3D_FIX
 NO_FIX = mavlink.GPS_FIX_TYPE_NO_FIX
@@ -161,15 +161,6 @@ class Sample:
     fix_type: np.ndarray  # (N,) int, GPS_FIX_TYPE_*
 
 
-def _mask(mask: np.ndarray | None, count: int) -> np.ndarray:
-    if mask is None:
-        return np.ones(count, dtype=bool)
-    m = np.asarray(mask)
-    if m.dtype != bool or m.shape != (count,):
-        raise ValueError(f"a vehicle mask must be a bool array of shape ({count},) or None, got {m.dtype} {m.shape}")
-    return m
-
-
 class Gps:
     """A GPS receiver on N vehicles; `update` every physics step, a `Sample` when due."""
 
@@ -210,15 +201,15 @@ class Gps:
 
     def lose_fix(self, mask: np.ndarray | None = None) -> None:
         """No fix from the next sample on: NO_FIX, 0 satellites, position held."""
-        self._lost |= _mask(mask, self.count)
+        self._lost |= vehicle_mask(mask, self.count)
 
     def restore_fix(self, mask: np.ndarray | None = None) -> None:
         """Undo `lose_fix` (the satellite count set by `set_satellites` applies again)."""
-        self._lost &= ~_mask(mask, self.count)
+        self._lost &= ~vehicle_mask(mask, self.count)
 
     def set_satellites(self, n: int | np.ndarray, mask: np.ndarray | None = None) -> None:
         """Satellites in view: fewer ⇒ larger DOP, errors and eph/epv; below 4 ⇒ no fix."""
-        m = _mask(mask, self.count)
+        m = vehicle_mask(mask, self.count)
         values = np.broadcast_to(np.asarray(n), (self.count,))
         if not np.issubdtype(values.dtype, np.integer) or np.any(values < 0) or np.any(values >= UINT8_MAX):
             raise ValueError(f"satellites must be integers in [0, 254], got {n!r}")
@@ -226,14 +217,14 @@ class Gps:
 
     def jump(self, offset_ned: np.ndarray, mask: np.ndarray | None = None) -> None:
         """Add a persistent NED position offset (m), (3,) or (N, 3), as a multipath jump does."""
-        m = _mask(mask, self.count)
+        m = vehicle_mask(mask, self.count)
         offset = np.broadcast_to(np.asarray(offset_ned, dtype=float), (self.count, 3))
         if not np.all(np.isfinite(offset)):
             raise ValueError(f"a GPS jump must be finite, got {offset_ned!r}")
         self._jump[m] += offset[m]
 
     def clear_jump(self, mask: np.ndarray | None = None) -> None:
-        self._jump[_mask(mask, self.count)] = 0.0
+        self._jump[vehicle_mask(mask, self.count)] = 0.0
 
     @property
     def bias_ned(self) -> np.ndarray:

@@ -44,7 +44,7 @@ import numpy as np
 
 from sitl.config import Section
 from sitl.model._jit import njit
-from sitl.sensors.base import Schedule, Streams, Truth
+from sitl.sensors.base import Schedule, Streams, Truth, vehicle_mask
 from sitl.sensors.rangefinder import MIN_COSINE
 
 UNKNOWN_DISTANCE = -1.0
@@ -112,15 +112,6 @@ class Sample:
     time_delta_distance_us: int = 0
 
 
-def _mask(mask: np.ndarray | None, count: int) -> np.ndarray:
-    if mask is None:
-        return np.ones(count, dtype=bool)
-    m = np.asarray(mask)
-    if m.dtype != bool or m.shape != (count,):
-        raise ValueError(f"a vehicle mask must be a bool array of shape ({count},) or None, got {m.dtype} {m.shape}")
-    return m
-
-
 class OpticalFlow:
     """A down-looking flow sensor on N vehicles; `update` every physics step, a `Sample` when due."""
 
@@ -148,7 +139,7 @@ class OpticalFlow:
 
     def set_lighting(self, ok: bool, mask: np.ndarray | None = None) -> None:
         """Lighting on (True) or too dark for flow (False) from the next step on."""
-        self._lit[_mask(mask, self.count)] = bool(ok)
+        self._lit[vehicle_mask(mask, self.count)] = bool(ok)
 
     def update(self, truth: Truth) -> Sample | None:
         due = self.schedule.due(truth.time_us)
