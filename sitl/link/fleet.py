@@ -1,0 +1,81 @@
+"""N vehicles served over MAVLink from one process: PX4 SITL instances or harness clients.
+
+Vehicle i is its own `World` (its own lockstep: one slow autopilot never holds the others),
+spawned `spacing_m` east of vehicle i − 1 about the shared home, seeded `seed + i`, listening on
+PX4's simulator port 4560 + instance + i (or the harness port + i).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+from typing import Any
+
+from sitl.env import EnvironmentConfig
+from sitl.link.lockstep import LockstepConfig, VehicleServer
+from sitl.link.server import Endpoint
+from sitl.link.transport import parse_endpoint
+from sitl.world import World
+
+log = logging.getLogger("sitl.link")
+
+PX4_SIMULATOR_PORT = 4560
+
+
+class Fleet:
+    """Builds, starts and stops the vehicles and their endpoints."""
+
+    def __init__(
+        self,
+        vehicle: Any = "iris",
+        count: int = 1,
+        *,
+        autopilot: str = "px4",
+        harness: str | None = None,
+        instance: int = 0,
+        seed: int = 0,
+        environment: EnvironmentConfig | None = None,
+        lockstep: LockstepConfig | None = None,
+        spacing_m: float = 3.0,
+        host: str = "127.0.0.1",
+    ) -> None:
+        if count < 1:
+            raise ValueError(f"--count must be ≥ 1, got {count}")
+        if autopilot == "px4" and harness is not None:
+            raise ValueError("a vehicle is served either to PX4 or to a harness, not both")
+        base = lockstep or LockstepConfig()
+        if harness is not None:
+            scheme, host, port0 = parse_endpoint(harness)
+            base = replace(base, truth_interval_us=base.truth_interval_us or 1)  # truth every step
+        else:
+            scheme, port0 = "tcp", PX4_SIMULATOR_PORT + instance
+        self.worlds: list[World] = []
+        self.servers: list[VehicleServer] = []
+        self.endpoints: list[Endpoint] = []
+        for i in range(count):
+            world = World(vehicle, 1, seed=seed + i, environment=environment)
+            initial = {"position": [0.0, spacing_m * i, 0.0]}
+            world.reset(**initial)
+            what = f"PX4 instance {instance + i}" if harness is None else f"harness {i}"
+            server = VehicleServer(world, replace(base, system_id=instance + i + 1), f"vehicle {i} ({what})", initial)
+            try:
+                endpoint = Endpoint(server, scheme, host, port0 + i if port0 else 0)
+            except OSError:
+                self.stop()
+                raise
+            self.worlds.append(world)
+            self.servers.append(server)
+            self.endpoints.append(endpoint)
+
+    def start(self) -> Fleet:
+        for e in self.endpoints:
+            e.start()
+        return self
+
+    def stop(self) -> None:
+        for e in self.endpoints:
+            e.stop()
+
+    def join(self) -> None:
+        for e in self.endpoints:
+            e.join()

@@ -1,0 +1,268 @@
+"""PX4's simulator contract, played by the simulator for one vehicle and one connected peer.
+
+The contract (px4-sitl.md, PX4 `SimulatorMavlink.cpp`): PX4 has no clock of its own in lockstep;
+each HIL_SENSOR (id 0) sets it to that message's `time_usec`, and PX4 answers each control cycle
+with one HIL_ACTUATOR_CONTROLS. So:
+
+1. boot: until the peer's first HIL_ACTUATOR_CONTROLS, step and send sensors paced to the wall
+   clock (unpaced, sim time would race ahead while PX4 boots);
+2. lockstep: send HIL_SENSOR(t), wait for controls with `time_usec ≥ t`, apply them, step once,
+   send HIL_SENSOR(t + dt). At `--speed N` a step also waits until wall time has caught up with
+   sim time / N; at `max` it never waits for the wall clock.
+
+When the peer goes quiet, nothing is silent: after `stall_timeout_s` the session logs who waits
+for what, since when (sim and wall time) and the last message each way, repeats the report
+with growing intervals, and keeps waiting. A peer that disconnects ends the session; the server
+accepts the next one (a new PX4 boot) and resets the vehicle or keeps it, as configured.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from sitl.env.geodesy import ned_to_geodetic
+from sitl.link.hil import HilEncoder, specific_force_to_ned_acceleration
+from sitl.link.mavlink import Decoder, Encoder
+from sitl.link.transport import Peer, PeerGoneError
+from sitl.model import params as P
+from sitl.world import World
+
+log = logging.getLogger("sitl.link")
+
+ARMED = 128  # HIL_ACTUATOR_CONTROLS.mode bit (MAV_MODE_FLAG_SAFETY_ARMED)
+HEARTBEAT_PERIOD_US = 1_000_000
+SIMULATOR_COMPONENT = 51  # what jMAVSim and Gazebo use as the simulator's component id
+
+
+@dataclass
+class LinkEnd:
+    """The last message one way: what, at which sim time, at which wall time."""
+
+    name: str = "nothing yet"
+    sim_us: int | None = None
+    wall: float | None = None
+
+    def describe(self, now: float) -> str:
+        if self.wall is None:
+            return self.name
+        return f"{self.name} (t={self.sim_us} µs sim, {now - self.wall:.2f} s ago)"
+
+
+@dataclass
+class SessionStats:
+    steps: int = 0
+    sent: Counter[str] = field(default_factory=Counter)
+    received: Counter[str] = field(default_factory=Counter)
+    stalls: int = 0
+    sessions: int = 0
+    rejected: Counter[str] = field(default_factory=Counter)
+
+
+@dataclass(frozen=True)
+class LockstepConfig:
+    speed: float | None = 1.0  # real-time factor; None = as fast as lockstep allows
+    stall_timeout_s: float = 1.0  # wall seconds without a reply before the first diagnosis
+    on_reconnect: str = "reset"  # "reset" the vehicle to its initial state, or "keep" it
+    truth_interval_us: int | None = None  # HIL_STATE_QUATERNION period until the peer asks; None = off
+    system_id: int = 1
+
+
+class VehicleServer:
+    """Serves one vehicle of a `World` to one peer at a time under the lockstep contract."""
+
+    def __init__(self, world: World, config: LockstepConfig, label: str, initial: dict | None = None) -> None:
+        self.world = world
+        self.config = config
+        self.label = label
+        self.initial = dict(initial or {})
+        self.stats = SessionStats()
+        self.encoder = Encoder(config.system_id, SIMULATOR_COMPONENT)
+        self.hil = HilEncoder(0)
+        self.last_sent = LinkEnd()
+        self.last_received = LinkEnd()
+        self._truth_interval = config.truth_interval_us
+        self._next_truth_us = 0
+        self._next_heartbeat_us = 0
+        self._controls = np.zeros(world.vehicle.channel_count)
+        self._zero_speeds = np.zeros(world.vehicle.rotor_count)
+        self._armed = False
+        self.lockstep = False
+        self.waiting_since: tuple[int, float] | None = None
+
+    # --- one connected peer -------------------------------------------------------------
+    def serve(self, peer: Peer, stop: threading.Event) -> None:
+        """Run the contract with `peer` until it goes away or `stop` is set."""
+        self.stats.sessions += 1
+        if self.stats.sessions > 1 and self.config.on_reconnect == "reset":
+            self.world.reset(**self.initial)
+            log.info("%s: new peer %s: vehicle reset to its initial state", self.label, peer.label)
+        else:
+            log.info("%s: peer %s connected", self.label, peer.label)
+        decoder = Decoder()
+        self.hil = HilEncoder(0)
+        self._next_truth_us = self._next_heartbeat_us = self.world.time_us
+        self.lockstep = False
+        self._armed = False
+        self._controls[:] = 0.0
+        self._truth_interval = self.config.truth_interval_us
+        wall0 = time.monotonic()
+        sim0 = self.world.time_us
+        try:
+            self._step_and_send(peer)
+            while not stop.is_set():
+                if self.lockstep:
+                    if not self._await_controls(peer, decoder, stop):
+                        return
+                    self._pace(wall0, sim0)
+                else:
+                    self._poll(peer, decoder, self._boot_wait(wall0, sim0))
+                    if self.lockstep:  # the first reply: from now on one step per reply
+                        wall0, sim0 = time.monotonic(), self.world.time_us
+                        continue
+                self._step_and_send(peer)
+        except PeerGoneError as e:
+            log.warning("%s: %s at sim t=%d µs; waiting for the next connection", self.label, e, self.world.time_us)
+        finally:
+            for reason, n in decoder.rejected.items():
+                self.stats.rejected[reason] += n
+
+    def _boot_wait(self, wall0: float, sim0: int) -> float:
+        """Before lockstep, sensors flow at wall-clock pace (at least real time while PX4 boots)."""
+        speed = self.config.speed or 1.0
+        due = wall0 + (self.world.time_us - sim0) * 1e-6 / speed
+        return max(0.0, due - time.monotonic())
+
+    def _pace(self, wall0: float, sim0: int) -> None:
+        if self.config.speed is None:
+            return
+        due = wall0 + (self.world.time_us - sim0) * 1e-6 / self.config.speed
+        delay = due - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+
+    def _poll(self, peer: Peer, decoder: Decoder, timeout: float) -> None:
+        """Take whatever arrives within `timeout` (at least one non-blocking read)."""
+        end = time.monotonic() + timeout
+        while True:
+            data = peer.recv(max(0.0, end - time.monotonic()) if timeout > 0 else 0.0)
+            if data:
+                for msg in decoder.feed(data):
+                    self._handle(msg)
+            if time.monotonic() >= end:
+                return
+
+    def _await_controls(self, peer: Peer, decoder: Decoder, stop: threading.Event) -> bool:
+        """Block until controls for the current sim time arrive; diagnose stalls on the way."""
+        t = self.world.time_us
+        started = time.monotonic()
+        next_report = started + self.config.stall_timeout_s
+        interval = self.config.stall_timeout_s
+        while not stop.is_set():
+            data = peer.recv(min(0.25, max(0.001, next_report - time.monotonic())))
+            if data:
+                for msg in decoder.feed(data):
+                    if self._handle(msg) and msg.time_usec >= t:
+                        if self.waiting_since is not None:
+                            log.warning(
+                                "%s: lockstep resumed after %.2f s: HIL_ACTUATOR_CONTROLS for t=%d µs",
+                                self.label,
+                                time.monotonic() - started,
+                                msg.time_usec,
+                            )
+                            self.waiting_since = None
+                        return True
+            now = time.monotonic()
+            if now >= next_report:
+                self.waiting_since = (t, started)
+                self.stats.stalls += 1
+                log.warning(
+                    "%s: lockstep stalled: the simulator waits for HIL_ACTUATOR_CONTROLS with time_usec ≥ %d µs "
+                    "from %s, for %.1f s of wall time (sim time frozen at %d µs). Last sent: %s. "
+                    "Last received: %s. Still serving; PX4 logs 'poll timeout' on its side if it waits too.",
+                    self.label, t, peer.label, now - started, t, self.last_sent.describe(now),
+                    self.last_received.describe(now),
+                )  # fmt: skip
+                interval = min(interval * 2, 30.0)
+                next_report = now + interval
+        return False
+
+    # --- messages -------------------------------------------------------------------------
+    def _handle(self, msg: mavlink.MAVLink_message) -> bool:
+        """Apply one message from the peer; True when it was a (valid) HIL_ACTUATOR_CONTROLS."""
+        name = msg.get_type()
+        self.stats.received[name] += 1
+        self.last_received = LinkEnd(name, getattr(msg, "time_usec", None), time.monotonic())
+        if name == "HIL_ACTUATOR_CONTROLS":
+            controls = np.asarray(msg.controls[: len(self._controls)], dtype=float)
+            if not np.all(np.isfinite(controls)):
+                self.stats.rejected["non-finite HIL_ACTUATOR_CONTROLS"] += 1
+                log.warning(
+                    "%s: refused HIL_ACTUATOR_CONTROLS with non-finite controls %s; holding the last",
+                    self.label,
+                    controls.tolist(),
+                )
+                return False
+            self._controls[:] = controls
+            self._armed = bool(msg.mode & ARMED)
+            self.lockstep = True
+            return True
+        if (
+            name == "COMMAND_LONG"
+            and int(msg.command) == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
+            and int(msg.param1) == mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
+            and math.isfinite(msg.param2)
+        ):
+            self._truth_interval = None if msg.param2 < 0 else max(int(msg.param2), self.world.sim.dt_us)
+            log.info("%s: HIL_STATE_QUATERNION every %s µs, as asked", self.label, self._truth_interval)
+        return False
+
+    def _send(self, peer: Peer, msg: mavlink.MAVLink_message, time_us: int) -> bytes:
+        name = msg.get_type()
+        self.stats.sent[name] += 1
+        self.last_sent = LinkEnd(name, time_us, time.monotonic())
+        return self.encoder.pack(msg)
+
+    def _step_and_send(self, peer: Peer) -> None:
+        """Step the physics with the latest controls until the IMU samples (once per step at the
+        default 250 Hz), then send everything sampled meanwhile, HIL_SENSOR last."""
+        world = self.world
+        for _ in range(1000):
+            if self._armed:
+                world.step(actuators=self._controls)
+            else:
+                world.step(rotor_speeds=self._zero_speeds)  # disarmed: motors spin down
+            self.stats.steps += 1
+            self.hil.absorb(world.readings)
+            if self.hil.imu_pending:
+                break
+        t = world.time_us
+        frames = []
+        if t >= self._next_heartbeat_us:
+            self._next_heartbeat_us = t + HEARTBEAT_PERIOD_US
+            hb = mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
+            )
+            frames.append(self._send(peer, hb, t))
+        for msg in (self.hil.hil_gps(), self.hil.distance_sensor(t), self.hil.hil_optical_flow()):
+            if msg is not None:
+                frames.append(self._send(peer, msg, t))
+        if self._truth_interval is not None and t >= self._next_truth_us:
+            self._next_truth_us = t + self._truth_interval
+            truth = world.truth()
+            lat, lon, alt = ned_to_geodetic(truth.position[0], truth.home)
+            acc = specific_force_to_ned_acceleration(truth, 0, float(world.sim.params.vehicle[0, P.GRAVITY]))
+            frames.append(
+                self._send(peer, self.hil.hil_state_quaternion(truth, (float(lat), float(lon), float(alt)), acc), t)
+            )
+        sensor = self.hil.hil_sensor(t)
+        if sensor is not None:  # last: PX4 advances its clock on it, so the rest is already there
+            frames.append(self._send(peer, sensor, t))
+        peer.send(b"".join(frames))

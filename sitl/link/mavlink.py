@@ -1,0 +1,98 @@
+"""MAVLink framing on top of pymavlink, hardened against what real sockets deliver.
+
+pymavlink encodes and checks every frame (CRC, CRC_EXTRA). Its stream parser has two known
+weaknesses on hostile input (mavlink-vehicle-checklist.md): a corrupted length byte swallows the
+frames after it, and frames with unknown message ids come back unchecked. So `Decoder` splits the
+byte stream itself: it looks for a start byte, waits for the whole frame the header announces,
+lets pymavlink decode and verify it, and on any failure drops only the start byte and rescans —
+a bad length can then cost at most the garbage itself, never the next good frame. Every refusal
+is counted by reason.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+from pymavlink.dialects.v20 import common as mavlink
+
+MAGIC_V1 = 0xFE
+MAGIC_V2 = 0xFD
+MAX_BUFFER = 1 << 20  # bytes kept while waiting for a frame's tail; beyond it the oldest go
+
+
+class Decoder:
+    """Bytes in, verified MAVLink messages out; `rejected` counts what was refused and why."""
+
+    def __init__(self, accept_v1: bool = True) -> None:
+        self._mav = mavlink.MAVLink(None)
+        self._mav.robust_parsing = True
+        self._buffer = bytearray()
+        self.accept_v1 = accept_v1
+        self.rejected: Counter[str] = Counter()
+        self.received = 0
+
+    def feed(self, data: bytes) -> list[mavlink.MAVLink_message]:
+        buf = self._buffer
+        buf += data
+        if len(buf) > MAX_BUFFER:
+            self.rejected["buffer overflow"] += len(buf) - MAX_BUFFER
+            del buf[: len(buf) - MAX_BUFFER]
+        out: list[mavlink.MAVLink_message] = []
+        i = 0
+        n = len(buf)
+        while i < n:
+            magic = buf[i]
+            if magic != MAGIC_V2 and magic != MAGIC_V1:
+                j = _next_magic(buf, i + 1)
+                self.rejected["garbage bytes"] += j - i
+                i = j
+                continue
+            if magic == MAGIC_V2:
+                if n - i < 10:
+                    break
+                length = 12 + buf[i + 1] + 13 * (buf[i + 2] & 0x01)  # header + payload + crc (+ signature)
+                msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+            else:
+                if n - i < 6:
+                    break
+                length = 8 + buf[i + 1]
+                msg_id = buf[i + 5]
+            if n - i < length:
+                break
+            if magic == MAGIC_V1 and not self.accept_v1:
+                self.rejected["MAVLink 1 frame"] += 1
+                i += 1
+                continue
+            if msg_id not in mavlink.mavlink_map:
+                self.rejected["unknown message id"] += 1
+                i += 1
+                continue
+            try:
+                msg = self._mav.decode(bytearray(buf[i : i + length]))
+            except Exception as e:
+                self.rejected["bad CRC" if "CRC" in str(e) else "undecodable frame"] += 1
+                i += 1
+                continue
+            out.append(msg)
+            self.received += 1
+            i += length
+        del buf[:i]
+        return out
+
+
+def _next_magic(buf: bytearray, start: int) -> int:
+    a = buf.find(MAGIC_V2, start)
+    b = buf.find(MAGIC_V1, start)
+    candidates = [x for x in (a, b) if x >= 0]
+    return min(candidates) if candidates else len(buf)
+
+
+class Encoder:
+    """Messages out as MAVLink 2 frames from one (system, component), with its own sequence."""
+
+    def __init__(self, system: int, component: int) -> None:
+        self.mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
+        self.mav.WIRE_PROTOCOL_VERSION = "2.0"
+
+    def pack(self, msg: mavlink.MAVLink_message) -> bytes:
+        return bytes(msg.pack(self.mav))

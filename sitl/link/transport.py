@@ -1,0 +1,115 @@
+"""Byte transports for the links: a connected TCP peer and a UDP peer, behind one small interface.
+
+`send` always writes whole frames (pymavlink's own TCP writer ignores short writes and loses
+frames under load); `recv` waits at most `timeout` seconds and returns b"" on timeout, raising
+`PeerGoneError` when the other side has closed or vanished.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import socket
+from typing import Protocol
+
+
+class PeerGoneError(ConnectionError):
+    """The other side closed the connection or can no longer be reached."""
+
+
+class Peer(Protocol):
+    label: str
+
+    def send(self, data: bytes) -> None: ...
+
+    def recv(self, timeout: float) -> bytes: ...
+
+    def close(self) -> None: ...
+
+
+class TcpPeer:
+    """An accepted (or connected) TCP stream."""
+
+    def __init__(self, sock: socket.socket, label: str) -> None:
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.sock = sock
+        self.label = label
+        self._timeout: float | None = -1.0
+
+    def send(self, data: bytes) -> None:
+        try:
+            self.sock.settimeout(5.0)
+            self._timeout = 5.0
+            self.sock.sendall(data)
+        except (OSError, TimeoutError) as e:
+            raise PeerGoneError(f"{self.label}: send failed ({e})") from None
+
+    def recv(self, timeout: float) -> bytes:
+        if timeout != self._timeout:
+            self.sock.settimeout(timeout)
+            self._timeout = timeout
+        try:
+            data = self.sock.recv(65536)
+        except (TimeoutError, BlockingIOError):
+            return b""
+        except OSError as e:
+            raise PeerGoneError(f"{self.label}: receive failed ({e})") from None
+        if not data:
+            raise PeerGoneError(f"{self.label}: closed by the peer")
+        return data
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.sock.close()
+
+
+class UdpPeer:
+    """A UDP socket bound locally; the peer is whoever sent the last datagram (as MAVLink does)."""
+
+    def __init__(self, sock: socket.socket, label: str, remote: tuple[str, int] | None = None) -> None:
+        self.sock = sock
+        self.label = label
+        self.remote = remote
+        self._timeout: float | None = -1.0
+
+    def send(self, data: bytes) -> None:
+        if self.remote is None:
+            return  # nobody to talk to yet
+        try:
+            self.sock.sendto(data, self.remote)
+        except OSError as e:
+            raise PeerGoneError(f"{self.label}: send failed ({e})") from None
+
+    def recv(self, timeout: float) -> bytes:
+        if timeout != self._timeout:
+            self.sock.settimeout(timeout)
+            self._timeout = timeout
+        try:
+            data, address = self.sock.recvfrom(65536)
+        except (TimeoutError, BlockingIOError):
+            return b""
+        except ConnectionRefusedError:  # ICMP port unreachable from an earlier send
+            return b""
+        except OSError as e:
+            raise PeerGoneError(f"{self.label}: receive failed ({e})") from None
+        self.remote = address
+        return data
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.sock.close()
+
+
+def parse_endpoint(text: str, default_host: str = "127.0.0.1") -> tuple[str, str, int]:
+    """'udp:HOST:PORT', 'tcp:HOST:PORT' or 'tcp:PORT' → (scheme, host, port); ValueError if malformed."""
+    parts = text.split(":")
+    if len(parts) not in (2, 3) or parts[0] not in ("udp", "tcp"):
+        raise ValueError(f"expected udp:HOST:PORT or tcp:HOST:PORT, got {text!r}")
+    scheme = parts[0]
+    host = parts[1] if len(parts) == 3 else default_host
+    try:
+        port = int(parts[-1])
+    except ValueError:
+        raise ValueError(f"port must be an integer in {text!r}") from None
+    if not 0 < port < 65536:
+        raise ValueError(f"port must be in 1…65535, got {port}")
+    return scheme, host or default_host, port
