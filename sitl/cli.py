@@ -193,12 +193,97 @@ def _speed(text: str) -> float | None:
     return value
 
 
+def _home(text: str | None):
+    from sitl.env.geodesy import Home
+
+    if text is None:
+        return Home()
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+        return Home(lat, lon, alt)
+    except ValueError as e:
+        raise ConfigError("--home", "", "LAT,LON,ALT (degrees, degrees, metres AMSL)", text, detail=str(e)) from None
+
+
+def serve(args: argparse.Namespace) -> int:
+    """`sitl run --autopilot px4` / `--harness URL`: serve vehicles over MAVLink until Ctrl-C."""
+    import logging
+
+    from sitl.env import EnvironmentConfig
+    from sitl.link.fleet import Fleet
+    from sitl.link.lockstep import LockstepConfig
+
+    logging.basicConfig(level=getattr(logging, args.log_level.upper()), format="%(asctime)s %(levelname)s %(message)s")
+    lockstep = LockstepConfig(
+        speed=_speed(args.speed), stall_timeout_s=args.stall_timeout, on_reconnect=args.on_reconnect
+    )
+    if args.count < 1:
+        raise ConfigError("--count", "", "an integer ≥ 1", args.count)
+    try:
+        fleet = Fleet(
+            args.vehicle,
+            args.count,
+            autopilot=args.autopilot,
+            harness=args.harness,
+            instance=args.instance,
+            seed=args.seed,
+            environment=EnvironmentConfig(home=_home(args.home)),
+            lockstep=lockstep,
+        )
+    except (OSError, ValueError) as e:
+        if isinstance(e, ConfigError):
+            raise
+        print(f"sitl: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    for endpoint, world in zip(fleet.endpoints, fleet.worlds, strict=True):
+        where = endpoint.address
+        if args.harness is None:
+            extra = (
+                ""
+                if world.vehicle.name == "iris"
+                else (f" and the parameters of `sitl vehicle px4-params {world.vehicle.name} --format env`")
+            )
+            print(
+                f"sitl: {world.vehicle.name} waits for PX4 on {where}: start PX4 (instance {endpoint.port - 4560}) "
+                f"with PX4_SIM_MODEL=none_iris{extra}",
+                flush=True,
+            )
+        else:
+            print(f"sitl: {world.vehicle.name} serves a harness on {where}", flush=True)
+    import signal
+
+    def terminate(*_: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminate)
+    fleet.start()
+    try:
+        fleet.join()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        fleet.stop()
+        for i, server in enumerate(fleet.servers):
+            st = server.stats
+            rejected = ", ".join(f"{k} {v}" for k, v in st.rejected.items()) or "none"
+            print(
+                f"sitl: vehicle {i}: {st.steps} steps, {st.sessions} session(s), {st.stalls} stall report(s), "
+                f"rejected: {rejected}",
+                file=sys.stderr,
+            )
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.autopilot == "px4" or args.harness is not None:
+        return serve(args)
     from sitl.demo import fly
     from sitl.world import World
 
     speed = _speed(args.speed)
-    world = World(args.vehicle, seed=args.seed)
+    from sitl.env import EnvironmentConfig
+
+    world = World(args.vehicle, seed=args.seed, environment=EnvironmentConfig(home=_home(args.home)))
     sim = world.sim
     print(
         f"sitl: {sim.vehicle.name} on the built-in demonstration flight (take off, hold "
@@ -239,6 +324,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--altitude", type=float, default=5.0, help="hold altitude, m (default 5)")
     p.add_argument("--speed", default="1", help="1 = real time, N = N× real time, max = as fast as possible")
     p.add_argument("--seed", type=int, default=0, help="seed of every sensor's noise (default 0)")
+    p.add_argument(
+        "--autopilot",
+        choices=("none", "px4"),
+        default="none",
+        help="px4: be PX4 SITL's simulator (TCP server on 127.0.0.1:4560+instance)",
+    )
+    p.add_argument("--harness", metavar="URL", help="serve a test harness on udp:HOST:PORT or tcp:HOST:PORT")
+    p.add_argument("--instance", type=int, default=0, help="PX4 instance (-i N): port 4560+N (default 0)")
+    p.add_argument("--count", type=int, default=1, help="vehicles, on consecutive ports (default 1)")
+    p.add_argument("--home", metavar="LAT,LON,ALT", help="home (default 47.397742,8.545594,488 as PX4)")
+    p.add_argument(
+        "--on-reconnect",
+        choices=("reset", "keep"),
+        default="reset",
+        help="a new PX4 boot resets the vehicle (default) or keeps it where it is",
+    )
+    p.add_argument("--stall-timeout", type=float, default=1.0, help="wall seconds before a lockstep stall is reported")
+    p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
     p.set_defaults(func=run)
 
     vehicle = sub.add_parser("vehicle", help="inspect vehicle definitions").add_subparsers(dest="action")

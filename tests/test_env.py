@@ -401,3 +401,22 @@ def test_turbulence_defined_on_the_ground_and_hovering() -> None:
         assert np.all(np.isfinite(out))
     with pytest.raises(ValueError):
         wind.sample(0, -0.004, position, np.zeros((2, 3)))
+
+
+def test_geodesy_agrees_with_pymap3d() -> None:
+    """PROJ-based conversions equal pymap3d's (an independent maintained implementation) to 0.1 mm."""
+    import pymap3d
+
+    from sitl.env.geodesy import Home, geodetic_to_ned, ned_to_geodetic
+
+    home = Home()
+    rng = np.random.default_rng(4)
+    ned = rng.uniform([-10_000, -10_000, -1000], [10_000, 10_000, 200], size=(50, 3))
+    lat, lon, alt = ned_to_geodetic(ned, home)
+    lat2, lon2, alt2 = pymap3d.ned2geodetic(ned[:, 0], ned[:, 1], ned[:, 2], home.latitude_deg,
+                                           home.longitude_deg, home.altitude_m)
+    assert np.max(np.abs(lat - lat2)) * 111_000 < 1e-4
+    assert np.max(np.abs(lon - lon2)) * 75_000 < 1e-4
+    assert np.max(np.abs(alt - alt2)) < 1e-4
+    back = geodetic_to_ned(lat2, lon2, alt2, home)
+    assert np.max(np.abs(back - ned)) < 1e-4

@@ -1,16 +1,32 @@
-"""NED ↔ geodetic (WGS-84) about a home point, through pymap3d (a maintained implementation).
+"""NED ↔ geodetic (WGS-84) about a home point.
+
+Geodetic ↔ ECEF goes through PROJ (pyproj: EPSG:4979 ↔ EPSG:4978), a maintained implementation
+that costs ~1.3 µs per point (pymap3d's iterative ECEF → geodetic costs ~70 µs, too slow for
+ground truth at every 250 Hz step); ECEF ↔ NED is the exact rotation about home (precomputed).
+`tests/test_env.py` checks both against pymap3d and an independent textbook computation.
 
 Home defaults to PX4 SITL's: 47.397742° N, 8.545594° E, 488 m above mean sea level. Altitudes
-here are MSL as GPS reports them; the geoid–ellipsoid separation is ignored (taken as 0), as
-PX4's own SITL does, so "ellipsoid height" and "MSL" coincide in the simulator.
+here are MSL as GPS reports them; the geoid–ellipsoid separation is taken as 0, as PX4's own
+SITL does, so "ellipsoid height" and "MSL" coincide in the simulator.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
-import pymap3d
+import pyproj
+
+
+@lru_cache(maxsize=1)
+def _to_ecef() -> pyproj.Transformer:
+    return pyproj.Transformer.from_crs("EPSG:4979", "EPSG:4978", always_xy=True)
+
+
+@lru_cache(maxsize=1)
+def _to_geodetic() -> pyproj.Transformer:
+    return pyproj.Transformer.from_crs("EPSG:4978", "EPSG:4979", always_xy=True)
 
 
 @dataclass(frozen=True)
@@ -20,6 +36,8 @@ class Home:
     latitude_deg: float = 47.397742
     longitude_deg: float = 8.545594
     altitude_m: float = 488.0  # MSL
+    _ecef: np.ndarray = field(init=False, repr=False, compare=False)
+    _ned_from_ecef: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.latitude_deg <= 90.0 and -180.0 <= self.longitude_deg <= 180.0):
@@ -29,18 +47,25 @@ class Home:
             )
         if not np.isfinite(self.altitude_m):
             raise ValueError(f"home altitude must be finite, got {self.altitude_m}")
+        x, y, z = _to_ecef().transform(self.longitude_deg, self.latitude_deg, self.altitude_m)
+        phi, lam = np.radians(self.latitude_deg), np.radians(self.longitude_deg)
+        sp, cp, sl, cl = np.sin(phi), np.cos(phi), np.sin(lam), np.cos(lam)
+        # rows: north, east, down unit vectors in ECEF
+        rotation = np.array([[-sp * cl, -sp * sl, cp], [-sl, cl, 0.0], [-cp * cl, -cp * sl, -sp]])
+        object.__setattr__(self, "_ecef", np.array([x, y, z]))
+        object.__setattr__(self, "_ned_from_ecef", rotation)
 
 
 def ned_to_geodetic(ned: np.ndarray, home: Home) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(latitude °, longitude °, altitude m MSL) of NED points (…, 3) relative to `home`."""
     ned = np.asarray(ned, dtype=float)
-    lat, lon, alt = pymap3d.ned2geodetic(
-        ned[..., 0], ned[..., 1], ned[..., 2], home.latitude_deg, home.longitude_deg, home.altitude_m
-    )
+    ecef = home._ecef + ned @ home._ned_from_ecef
+    lon, lat, alt = _to_geodetic().transform(ecef[..., 0], ecef[..., 1], ecef[..., 2])
     return np.asarray(lat), np.asarray(lon), np.asarray(alt)
 
 
 def geodetic_to_ned(lat_deg: np.ndarray, lon_deg: np.ndarray, alt_m: np.ndarray, home: Home) -> np.ndarray:
     """NED points (…, 3) of geodetic coordinates relative to `home`."""
-    n, e, d = pymap3d.geodetic2ned(lat_deg, lon_deg, alt_m, home.latitude_deg, home.longitude_deg, home.altitude_m)
-    return np.stack(np.broadcast_arrays(n, e, d), axis=-1).astype(float)
+    x, y, z = _to_ecef().transform(lon_deg, lat_deg, alt_m)
+    ecef = np.stack(np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float), np.asarray(z, float)), -1)
+    return (ecef - home._ecef) @ home._ned_from_ecef.T
