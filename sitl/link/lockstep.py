@@ -93,6 +93,7 @@ class VehicleServer:
         self._next_heartbeat_us = 0
         self._controls = np.zeros(world.vehicle.channel_count)
         self._zero_speeds = np.zeros(world.vehicle.rotor_count)
+        self._controls_time_us = -1  # time_usec of the last controls taken
         self._armed = False
         self.lockstep = False
         self.waiting_since: tuple[int, float] | None = None
@@ -112,6 +113,7 @@ class VehicleServer:
         self.lockstep = False
         self._armed = False
         self._controls[:] = 0.0
+        self._controls_time_us = -1
         self._truth_interval = self.config.truth_interval_us
         wall0 = time.monotonic()
         sim0 = self.world.time_us
@@ -162,11 +164,14 @@ class VehicleServer:
     def _await_controls(self, peer: Peer, decoder: Decoder, stop: threading.Event) -> bool:
         """Block until controls for the current sim time arrive; diagnose stalls on the way."""
         t = self.world.time_us
+        if self._controls_time_us >= t:  # already here (e.g. taken while still pacing the boot)
+            return True
         started = time.monotonic()
         next_report = started + self.config.stall_timeout_s
         interval = self.config.stall_timeout_s
+        wait = min(0.25, self.config.stall_timeout_s)  # constant: re-arming a socket timeout costs
         while not stop.is_set():
-            data = peer.recv(min(0.25, max(0.001, next_report - time.monotonic())))
+            data = peer.recv(wait)
             if data:
                 for msg in decoder.feed(data):
                     if self._handle(msg) and msg.time_usec >= t:
@@ -211,6 +216,7 @@ class VehicleServer:
                 )
                 return False
             self._controls[:] = controls
+            self._controls_time_us = int(msg.time_usec)
             self._armed = bool(msg.mode & ARMED)
             self.lockstep = True
             return True
