@@ -338,10 +338,24 @@ def test_sensors_paced_to_real_time_while_px4_boots(rig: Rig) -> None:
     assert Px4Double.speed_factor(d.lockstep_sensors()[10:]) > 3.0  # then lockstep, unpaced
 
 
+def test_first_reply_inside_the_boot_pacing_window_starts_lockstep(rig: Rig) -> None:
+    """PX4 answers the newest HIL_SENSOR within a fraction of the 4 ms boot pacing window, once.
+
+    The server must take that reply as the one for the current step (regression: it used to wait
+    for a second reply to the same step, which PX4 never sends, and deadlocked)."""
+    for _ in range(3):
+        fleet = rig.fleet()
+        d = rig.double(fleet, boot_delay_s=0.1)
+        assert d.wait_until(lambda: bool(d.replies), 3.0)
+        d.wait_more_sensors(50, timeout=1.5)
+        d.check_timestamps()
+        assert fleet.servers[0].stats.stalls == 0
+
+
 # --- stalls -------------------------------------------------------------------------------------------
 def test_stall_is_diagnosed_and_lockstep_resumes(rig: Rig, caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level(logging.INFO, logger="sitl.link")
-    fleet = rig.fleet(stall_timeout_s=0.3)
+    fleet = rig.fleet(stall_timeout_s=0.2)
     d = rig.double(fleet)
     d.wait_sensors(100)
     d.pause()
@@ -351,7 +365,7 @@ def test_stall_is_diagnosed_and_lockstep_resumes(rig: Rig, caplog: pytest.LogCap
     time.sleep(1.0)
     assert len(d.sensors) == n, "no HIL_SENSOR may go out while the reply is missing"
     stats = fleet.servers[0].stats
-    assert stats.stalls >= 2, "reported after 0.3 s and again after 0.9 s"
+    assert stats.stalls >= 2, "reported after 0.2 s and again, at growing intervals"
     stalls = [r for r in caplog.records if r.name == "sitl.link" and "stalled" in r.getMessage()]
     assert stalls and all(r.levelno == logging.WARNING for r in stalls)
     text = stalls[0].getMessage()

@@ -30,7 +30,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.env.geodesy import Home, geodetic_to_ned
 from sitl.link.harness import HarnessClient, Observation
@@ -426,7 +425,7 @@ def fly(
     aborted: str | None = None
     time_gaps = stale_truth = steps = 0
     with HarnessClient(url, timeout_s=timeout_s) as link:
-        obs = start_lockstep(link)
+        obs = link.start()
         state = link_state(obs, home)
         origin = state.position.copy()
         yaw0 = yaw_of(state.attitude)
@@ -525,25 +524,6 @@ def fly(
         time_gaps=time_gaps,
         stale_truth=stale_truth,
     )
-
-
-def start_lockstep(link: HarnessClient) -> Observation:
-    """Say hello and take the server from its boot phase into lockstep; the first sensors.
-
-    A workaround for the server's boot → lockstep hand-over (sitl/link/lockstep.py, `serve`):
-    the reply that switches it to lockstep is consumed by the boot-phase `_poll`, and `serve`
-    then `continue`s into `_await_controls` for the *current* sensor time without counting that
-    reply. So a prompt answer to the current HIL_SENSOR — what PX4 and any harness send — is
-    waited for a second time, forever. Here the switch is made with controls for time 0 (stale,
-    so nothing is lost), and the sensors are answered only once the server waits in lockstep;
-    with the hand-over fixed this is still correct (the time-0 reply is simply ignored).
-    """
-    first = link.start()
-    link.send(
-        mavlink.MAVLink_hil_actuator_controls_message(0, [0.0] * 16, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1)
-    )
-    time.sleep(0.05)  # ≫ the boot poll (one step of wall time)
-    return first
 
 
 # --- as a script ----------------------------------------------------------------------------
