@@ -465,22 +465,31 @@ class Px4Double:
         return counts
 
     def check_imu_varies(self, sensors: list[Received] | None = None) -> None:
-        """No two consecutive bit-identical IMU samples (nor mag, nor baro among their updates)."""
+        """No two consecutive bit-identical IMU (or magnetometer) samples; no barometer stuck.
+
+        Frozen values are what make PX4 call a sensor STALE. The barometer is held to PX4's own
+        rule rather than to "never equal": its float32 hPa on the wire has a 6e-5 hPa step at
+        955 hPa, so with 1 Pa noise two consecutive samples coincide by chance about once in 300;
+        three in a row (≈ 1e-5) means it is stuck."""
         sensors = self.sensors if sensors is None else sensors
 
-        def consecutive(mask: int, attrs: tuple[str, ...], what: str) -> None:
-            last = None
+        def consecutive(mask: int, attrs: tuple[str, ...], what: str, allowed_repeats: int) -> None:
+            last, repeats = None, 0
             for k, r in enumerate(sensors):
                 if int(r.msg.fields_updated) & mask != mask:
                     continue
                 values = struct.pack(f"{len(attrs)}f", *(getattr(r.msg, a) for a in attrs))
-                if values == last:
-                    raise ContractError(f"{self.name}: HIL_SENSOR #{k}: {what} bit-identical to the previous sample")
+                repeats = repeats + 1 if values == last else 0
+                if repeats >= allowed_repeats:
+                    raise ContractError(
+                        f"{self.name}: HIL_SENSOR #{k}: {what} bit-identical to the previous "
+                        f"{repeats} sample(s): {struct.unpack(f'{len(attrs)}f', values)}"
+                    )
                 last = values
 
-        consecutive(ACCEL | GYRO, ("xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro"), "IMU")
-        consecutive(MAG, ("xmag", "ymag", "zmag"), "magnetometer")
-        consecutive(BARO, ("abs_pressure",), "barometer")
+        consecutive(ACCEL | GYRO, ("xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro"), "IMU", 1)
+        consecutive(MAG, ("xmag", "ymag", "zmag"), "magnetometer", 1)
+        consecutive(BARO, ("abs_pressure",), "barometer", 2)
 
     def check_sensor_units(
         self,

@@ -346,7 +346,7 @@ def test_first_reply_inside_the_boot_pacing_window_starts_lockstep(rig: Rig) -> 
     for _ in range(3):
         fleet = rig.fleet()
         d = rig.double(fleet, boot_delay_s=0.1)
-        assert d.wait_until(lambda: bool(d.replies), 3.0)
+        assert d.wait_until(lambda d=d: bool(d.replies), 3.0)
         d.wait_more_sensors(50, timeout=1.5)
         d.check_timestamps()
         assert fleet.servers[0].stats.stalls == 0
@@ -527,7 +527,7 @@ BAD_INPUT = [
     pytest.param(_controls([math.inf, -math.inf, 0.5, 0.5]), "non-finite HIL_ACTUATOR_CONTROLS", 1, id="inf controls"),
     pytest.param(_controls([5.0, -3.0, 1e30, 0.5]), None, 1, id="out-of-range controls"),
     pytest.param(_flood(no_start_bytes=True), "garbage bytes", 0, id="1 MB flood without start bytes"),
-    pytest.param(_flood(no_start_bytes=False), "any", 0, id="1 MB random flood", marks=LENGTH_RAISED_XFAIL),
+    pytest.param(_flood(no_start_bytes=False), "garbage bytes", 0, id="1 MB random flood"),
 ]
 
 

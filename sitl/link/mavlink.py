@@ -58,7 +58,14 @@ class Decoder:
                 length = 8 + buf[i + 1]
                 msg_id = buf[i + 5]
             if n - i < length:
-                break
+                # Incomplete — or a bogus header announcing bytes that never come (a lone start
+                # byte, a corrupted length). If a whole frame that verifies follows, this was garbage.
+                j = self._verified_frame_after(buf, i + 1)
+                if j is None:
+                    break
+                self.rejected["garbage bytes"] += j - i
+                i = j
+                continue
             if magic == MAGIC_V1 and not self.accept_v1:
                 self.rejected["MAVLink 1 frame"] += 1
                 i += 1
@@ -78,6 +85,33 @@ class Decoder:
             i += length
         del buf[:i]
         return out
+
+    def _frame_at(self, buf: bytearray, i: int) -> int | None:
+        """Length of a complete frame at i that pymavlink verifies, else None."""
+        n = len(buf)
+        if buf[i] == MAGIC_V2 and n - i >= 10:
+            length = 12 + buf[i + 1] + 13 * (buf[i + 2] & 0x01)
+            msg_id = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+        elif buf[i] == MAGIC_V1 and n - i >= 6:
+            length = 8 + buf[i + 1]
+            msg_id = buf[i + 5]
+        else:
+            return None
+        if n - i < length or msg_id not in mavlink.mavlink_map:
+            return None
+        try:
+            self._mav.decode(bytearray(buf[i : i + length]))
+        except Exception:  # pymavlink raises MAVError and struct/value errors on bad frames
+            return None
+        return length
+
+    def _verified_frame_after(self, buf: bytearray, start: int) -> int | None:
+        j = _next_magic(buf, start)
+        while j < len(buf):
+            if self._frame_at(buf, j) is not None:
+                return j
+            j = _next_magic(buf, j + 1)
+        return None
 
 
 def _next_magic(buf: bytearray, start: int) -> int:
