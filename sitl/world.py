@@ -54,7 +54,8 @@ class World:
         self.wind_model = Wind(self.environment.wind, self.streams, self.count)
         self.sensors = SensorSuite(self.vehicle.sensors, self.streams, self.count, self.magnetic)
         self.wind = np.zeros((self.count, 3))
-        self.readings: Readings = self.sensors.update(self.truth())
+        self.last_truth = self.truth()
+        self.readings: Readings = self.sensors.update(self.last_truth)
 
     def reset(self, **initial: Any) -> None:
         """Back to t = 0 from a new initial state (see `State.initial`), sensors and wind restarted
@@ -95,5 +96,6 @@ class World:
         if self._density_scaling:
             density = atmosphere.density(self.environment.home.altitude_m - s.position[:, 2])
         self.sim.step(actuators, rotor_speeds=rotor_speeds, wind=self.wind, air_density=density)
-        self.readings = self.sensors.update(self.truth())
+        self.last_truth = self.truth()
+        self.readings = self.sensors.update(self.last_truth)
         return self.readings

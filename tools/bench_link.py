@@ -90,10 +90,12 @@ def ceiling_server(scheme: str, port: int, steps: int, result: mp.Queue) -> None
         if k == 100:
             start = time.perf_counter()
         t += 4000
-        truth = mavlink.MAVLink_hil_state_quaternion_message(t, [1.0, 0, 0, 0], 0, 0, 0, 473977420, 85455940,
-                                                              488000, 0, 0, 0, 0, 0, 0, 0, 1000)
-        sensor = mavlink.MAVLink_hil_sensor_message(t, 0.01, -0.02, -9.81, 0.001, 0.002, 0.003, 0.21, 0.01, 0.43,
-                                                    955.9, 0.0, 488.0, 11.8, 0x1BFF, 0)
+        truth = mavlink.MAVLink_hil_state_quaternion_message(
+            t, [1.0, 0, 0, 0], 0, 0, 0, 473977420, 85455940, 488000, 0, 0, 0, 0, 0, 0, 0, 1000
+        )
+        sensor = mavlink.MAVLink_hil_sensor_message(
+            t, 0.01, -0.02, -9.81, 0.001, 0.002, 0.003, 0.21, 0.01, 0.43, 955.9, 0.0, 488.0, 11.8, 0x1BFF, 0
+        )
         _send(sock, truth.pack(mav) + sensor.pack(mav), peer)
         got = False
         while not got:
@@ -144,9 +146,21 @@ def run_harness(scheme: str, steps: int) -> float:
     port = free_port(socket.SOCK_DGRAM if scheme == "udp" else socket.SOCK_STREAM)
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent)}
     server = subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "run", "--harness", f"{scheme}:{HOST}:{port}", "--speed", "max",
-         "--log-level", "warning"],
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [
+            sys.executable,
+            "-m",
+            "sitl.cli",
+            "run",
+            "--harness",
+            f"{scheme}:{HOST}:{port}",
+            "--speed",
+            "max",
+            "--log-level",
+            "warning",
+        ],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     try:
         time.sleep(2.0)  # import, numba cache load
@@ -200,19 +214,24 @@ def main() -> int:
     args = parser.parse_args()
     steps = 1000 if args.quick else args.steps
     repeats = 1 if args.quick else args.repeats
-    print(f"# link benchmark — {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-          f"Python {platform.python_version()}, {steps} steps, best of {repeats}\n")
+    print(
+        f"# link benchmark — {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, {steps} steps, best of {repeats}\n"
+    )
     print("| case | transport | steps/s | µs per step | of the ceiling |")
     print("|---|---|---:|---:|---:|")
     for scheme in ("udp", "tcp"):
         ceiling = min(run_ceiling(scheme, steps) for _ in range(repeats))
         harness = min(run_harness(scheme, steps) for _ in range(repeats))
         print(f"| bare pymavlink ping-pong (ceiling) | {scheme} | {1 / ceiling:,.0f} | {ceiling * 1e6:.0f} | 100 % |")
-        print(f"| sitl harness lockstep | {scheme} | {1 / harness:,.0f} | {harness * 1e6:.0f} | "
-              f"{ceiling / harness:.0%} |")
+        print(
+            f"| sitl harness lockstep | {scheme} | {1 / harness:,.0f} | {harness * 1e6:.0f} | {ceiling / harness:.0%} |"
+        )
     own = min(own_cost(steps) for _ in range(repeats))
-    print(f"\nemulator's own cost per step (physics + environment + sensors + encode + decode, HIL_STATE_QUATERNION "
-          f"every step): **{own * 1e6:.0f} µs**")
+    print(
+        f"\nemulator's own cost per step (physics + environment + sensors + encode + decode, HIL_STATE_QUATERNION "
+        f"every step): **{own * 1e6:.0f} µs**"
+    )
     return 0
 
 

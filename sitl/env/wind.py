@@ -325,6 +325,7 @@ class Wind:
         self.config = config
         self.count = count
         self._constant = np.asarray(config.velocity, dtype=float)
+        self._steady: np.ndarray | None = None
         horizontal = float(np.hypot(self._constant[0], self._constant[1]))
         c, s = (self._constant[0] / horizontal, self._constant[1] / horizontal) if horizontal > 0 else (1.0, 0.0)
         # columns: the turbulence axes u (along the mean wind), v (90° right of it), w (down) in NED
@@ -353,6 +354,11 @@ class Wind:
         since the previous call). Height above ground = ground_down − position down (flat ground at
         NED down `ground_down`, 0 = home level): the low-altitude Dryden model depends on height above
         ground only."""
+        if self.turbulence is None and not self.config.gusts:
+            if self._steady is None:  # constant wind: the same (read-only) array every step
+                self._steady = np.ascontiguousarray(np.broadcast_to(self._constant, (self.count, 3)))
+                self._steady.flags.writeable = False
+            return self._steady
         mean = self.mean(time_us)
         if self.turbulence is None:
             return np.broadcast_to(mean, (self.count, 3)).copy()

@@ -262,7 +262,7 @@ class VehicleServer:
                 frames.append(self._send(peer, msg, t))
         if self._truth_interval is not None and t >= self._next_truth_us:
             self._next_truth_us = t + self._truth_interval
-            truth = world.truth()
+            truth = world.last_truth
             lat, lon, alt = ned_to_geodetic(truth.position[0], truth.home)
             acc = specific_force_to_ned_acceleration(truth, 0, float(world.sim.params.vehicle[0, P.GRAVITY]))
             frames.append(
