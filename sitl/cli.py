@@ -219,10 +219,14 @@ def serve(args: argparse.Namespace) -> int:
     )
     if args.count < 1:
         raise ConfigError("--count", "", "an integer ≥ 1", args.count)
+    from sitl.link.fleet import read_fleet_file
+
+    specs = read_fleet_file(args.fleet) if args.fleet else None
     try:
         fleet = Fleet(
             args.vehicle,
             args.count,
+            specs=specs,
             autopilot=args.autopilot,
             harness=args.harness,
             instance=args.instance,
@@ -333,6 +337,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--harness", metavar="URL", help="serve a test harness on udp:HOST:PORT or tcp:HOST:PORT")
     p.add_argument("--instance", type=int, default=0, help="PX4 instance (-i N): port 4560+N (default 0)")
     p.add_argument("--count", type=int, default=1, help="vehicles, on consecutive ports (default 1)")
+    p.add_argument(
+        "--fleet", metavar="FILE", help="a fleet file: [[vehicle]] tables (vehicle, position, yaw_deg, seed)"
+    )
     p.add_argument("--home", metavar="LAT,LON,ALT", help="home (default 47.397742,8.545594,488 as PX4)")
     p.add_argument(
         "--on-reconnect",

@@ -1,16 +1,19 @@
 """N vehicles served over MAVLink from one process: PX4 SITL instances or harness clients.
 
 Vehicle i is its own `World` (its own lockstep: one slow autopilot never holds the others),
-spawned `spacing_m` east of vehicle i − 1 about the shared home, seeded `seed + i`, listening on
-PX4's simulator port 4560 + instance + i (or the harness port + i).
+spawned `spacing_m` east of vehicle i − 1 about the shared home, seeded `seed + i` (or as a fleet
+file says), listening on PX4's simulator port 4560 + instance + i (or the harness port + i).
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import replace
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
+from sitl.config import Section, read_toml
 from sitl.env import EnvironmentConfig
 from sitl.link.lockstep import LockstepConfig, VehicleServer
 from sitl.link.server import Endpoint
@@ -22,6 +25,35 @@ log = logging.getLogger("sitl.link")
 PX4_SIMULATOR_PORT = 4560
 
 
+@dataclass(frozen=True)
+class VehicleSpec:
+    """One vehicle of a fleet: what it is, where it starts (NED m about home), its seed."""
+
+    vehicle: Any = "iris"
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    seed: int = 0
+    yaw_deg: float = 0.0
+
+
+def read_fleet_file(path: str) -> list[VehicleSpec]:
+    """A fleet file: `[[vehicle]]` tables with `vehicle` (name or path), `position` [n, e, d] m,
+    `yaw_deg` and `seed`; mistakes end in one ConfigError naming file and key."""
+    top = Section(read_toml(Path(path)), path)
+    specs = []
+    for table in top.tables("vehicle"):
+        specs.append(
+            VehicleSpec(
+                vehicle=table.string("vehicle", "iris"),
+                position=tuple(table.vector("position", 3, [0.0, 0.0, 0.0]).tolist()),
+                seed=table.integer("seed", len(specs), min=0),
+                yaw_deg=table.number("yaw_deg", 0.0, min=-360.0, max=360.0),
+            )
+        )
+        table.finish()
+    top.finish()
+    return specs
+
+
 class Fleet:
     """Builds, starts and stops the vehicles and their endpoints."""
 
@@ -30,6 +62,7 @@ class Fleet:
         vehicle: Any = "iris",
         count: int = 1,
         *,
+        specs: list[VehicleSpec] | None = None,
         autopilot: str = "px4",
         harness: str | None = None,
         instance: int = 0,
@@ -39,8 +72,10 @@ class Fleet:
         spacing_m: float = 3.0,
         host: str = "127.0.0.1",
     ) -> None:
-        if count < 1:
-            raise ValueError(f"--count must be ≥ 1, got {count}")
+        if specs is None:
+            if count < 1:
+                raise ValueError(f"--count must be ≥ 1, got {count}")
+            specs = [VehicleSpec(vehicle, (0.0, spacing_m * i, 0.0), seed + i) for i in range(count)]
         if autopilot == "px4" and harness is not None:
             raise ValueError("a vehicle is served either to PX4 or to a harness, not both")
         base = lockstep or LockstepConfig()
@@ -52,9 +87,10 @@ class Fleet:
         self.worlds: list[World] = []
         self.servers: list[VehicleServer] = []
         self.endpoints: list[Endpoint] = []
-        for i in range(count):
-            world = World(vehicle, 1, seed=seed + i, environment=environment)
-            initial = {"position": [0.0, spacing_m * i, 0.0]}
+        for i, spec in enumerate(specs):
+            world = World(spec.vehicle, 1, seed=spec.seed, environment=environment)
+            yaw = math.radians(spec.yaw_deg)
+            initial = {"position": list(spec.position), "attitude": [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]}
             world.reset(**initial)
             what = f"PX4 instance {instance + i}" if harness is None else f"harness {i}"
             server = VehicleServer(world, replace(base, system_id=instance + i + 1), f"vehicle {i} ({what})", initial)
