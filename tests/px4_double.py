@@ -500,7 +500,10 @@ class Px4Double:
         pressure_hpa: float = PRESSURE_AT_HOME_HPA,
         altitude_m: float = PX4_HOME[2],
     ) -> None:
-        """Units PX4 reads: m/s² FRD, rad/s, gauss, hPa, m, °C; at rest also the values at home."""
+        """Units PX4 reads: m/s² FRD, rad/s, gauss, hPa, m, °C; at rest also the values at home.
+
+        At rest the accelerometer may be off by its turn-on bias (iris: σ 0.196 m/s² per axis),
+        hence 1 m/s²: still far from a unit or sign mistake (g instead of m/s², z up)."""
         sensors = self.sensors if sensors is None else sensors
         for k, r in enumerate(sensors):
             m = r.msg
@@ -513,7 +516,7 @@ class Px4Double:
             gyro = math.sqrt(m.xgyro**2 + m.ygyro**2 + m.zgyro**2)
             if acc > 16 * G * 1.8 or gyro > math.radians(2000) * 1.8:
                 raise ContractError(f"{where}: |accel| {acc:.1f} m/s², |gyro| {gyro:.1f} rad/s beyond sensor 0's range")
-            if at_rest and (abs(m.zacc + G) > 0.5 or math.hypot(m.xacc, m.yacc) > 0.5 or gyro > 0.1):
+            if at_rest and (abs(m.zacc + G) > 1.0 or math.hypot(m.xacc, m.yacc) > 1.0 or gyro > 0.1):
                 raise ContractError(
                     f"{where}: at rest expected accel ≈ (0, 0, −9.81) FRD and gyro ≈ 0, got "
                     f"({m.xacc:.3f}, {m.yacc:.3f}, {m.zacc:.3f}) m/s², |gyro| {gyro:.3f} rad/s"

@@ -413,8 +413,9 @@ def test_geodesy_agrees_with_pymap3d() -> None:
     rng = np.random.default_rng(4)
     ned = rng.uniform([-10_000, -10_000, -1000], [10_000, 10_000, 200], size=(50, 3))
     lat, lon, alt = ned_to_geodetic(ned, home)
-    lat2, lon2, alt2 = pymap3d.ned2geodetic(ned[:, 0], ned[:, 1], ned[:, 2], home.latitude_deg,
-                                           home.longitude_deg, home.altitude_m)
+    lat2, lon2, alt2 = pymap3d.ned2geodetic(
+        ned[:, 0], ned[:, 1], ned[:, 2], home.latitude_deg, home.longitude_deg, home.altitude_m
+    )
     assert np.max(np.abs(lat - lat2)) * 111_000 < 1e-4
     assert np.max(np.abs(lon - lon2)) * 75_000 < 1e-4
     assert np.max(np.abs(alt - alt2)) < 1e-4

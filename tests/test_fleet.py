@@ -62,7 +62,7 @@ def test_fleet_vehicles_spawn_apart_with_their_own_seeds() -> None:
 def test_a_taken_port_is_a_clear_error() -> None:
     first = Fleet("iris", 1, autopilot="px4", instance=310)
     try:
-        with pytest.raises(OSError, match="cannot listen on tcp:127.0.0.1:4870"):
+        with pytest.raises(OSError, match=re.escape("cannot listen on tcp:127.0.0.1:4870")):
             Fleet("iris", 1, autopilot="px4", instance=310)
     finally:
         first.stop()

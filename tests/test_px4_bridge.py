@@ -487,6 +487,11 @@ def _length(value: int) -> Callable[[int], bytes]:
     return build
 
 
+def _oversize(t: int) -> bytes:
+    """A v2 header announcing the largest frame there is (255 bytes, signed: 280), then 20 bytes."""
+    return bytes([0xFD, 255, 0x01, 0, 9, 1, 1, 93, 0, 0]) + bytes(range(20, 40))
+
+
 def _unknown_id(t: int) -> bytes:
     payload = bytes(range(16, 48))  # no start bytes inside
     header = bytes([0xFD, len(payload), 0, 0, 3, 1, 1, 0xDE, 0xBC, 0x0A])  # msgid 0x0ABCDE
@@ -507,13 +512,6 @@ def _flood(no_start_bytes: bool) -> Callable[[int], bytes]:
     return build
 
 
-LENGTH_RAISED_XFAIL = pytest.mark.xfail(
-    strict=True,
-    reason="mavlink.py Decoder.feed waits (`if n - i < length: break`) for the whole frame a bogus "
-    "header announces; in lockstep nothing more comes (PX4 waits for the next HIL_SENSOR), so the "
-    "good HIL_ACTUATOR_CONTROLS behind it is never decoded and lockstep stalls for good",
-)
-
 # (bytes for the awaited step, the rejection it must be counted under ("any": some reason),
 #  how many valid HIL_ACTUATOR_CONTROLS it contains)
 BAD_INPUT = [
@@ -521,7 +519,9 @@ BAD_INPUT = [
     pytest.param(lambda t: frame(actuator_controls(t, [1.0] * 4))[:40], "any", 0, id="truncated frame"),
     pytest.param(_bad_crc, "bad CRC", 0, id="bad CRC"),
     pytest.param(_length(3), "any", 0, id="length byte lowered"),
-    pytest.param(_length(200), "any", 0, id="length byte raised", marks=LENGTH_RAISED_XFAIL),
+    pytest.param(_length(200), "any", 0, id="length byte raised"),  # announces bytes that never come
+    pytest.param(lambda t: b"\xfd", "any", 0, id="lone start byte"),
+    pytest.param(_oversize, "any", 0, id="oversize signed frame header"),
     pytest.param(_unknown_id, "unknown message id", 0, id="unknown message id"),
     pytest.param(_controls([math.nan] * 4), "non-finite HIL_ACTUATOR_CONTROLS", 1, id="NaN controls"),
     pytest.param(_controls([math.inf, -math.inf, 0.5, 0.5]), "non-finite HIL_ACTUATOR_CONTROLS", 1, id="inf controls"),
