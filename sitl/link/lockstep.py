@@ -173,17 +173,18 @@ class VehicleServer:
         while not stop.is_set():
             data = peer.recv(wait)
             if data:
-                for msg in decoder.feed(data):
-                    if self._handle(msg) and msg.time_usec >= t:
-                        if self.waiting_since is not None:
-                            log.warning(
-                                "%s: lockstep resumed after %.2f s: HIL_ACTUATOR_CONTROLS for t=%d µs",
-                                self.label,
-                                time.monotonic() - started,
-                                msg.time_usec,
-                            )
-                            self.waiting_since = None
-                        return True
+                for msg in decoder.feed(data):  # every message of the batch is handled, none dropped
+                    self._handle(msg)
+                if self._controls_time_us >= t:
+                    if self.waiting_since is not None:
+                        log.warning(
+                            "%s: lockstep resumed after %.2f s: HIL_ACTUATOR_CONTROLS for t=%d µs",
+                            self.label,
+                            time.monotonic() - started,
+                            self._controls_time_us,
+                        )
+                        self.waiting_since = None
+                    return True
             now = time.monotonic()
             if now >= next_report:
                 self.waiting_since = (t, started)
@@ -206,6 +207,9 @@ class VehicleServer:
         self.stats.received[name] += 1
         self.last_received = LinkEnd(name, getattr(msg, "time_usec", None), time.monotonic())
         if name == "HIL_ACTUATOR_CONTROLS":
+            if msg.time_usec > self.world.time_us:  # PX4 answers sensors it has seen, never later ones
+                self.stats.rejected["HIL_ACTUATOR_CONTROLS from the future"] += 1
+                return False
             controls = np.asarray(msg.controls[: len(self._controls)], dtype=float)
             if not np.all(np.isfinite(controls)):
                 self.stats.rejected["non-finite HIL_ACTUATOR_CONTROLS"] += 1
