@@ -1,5 +1,5 @@
 """Counted rejections: bad input is refused with a specific reason, counted, and logged without
-flooding (first occurrence of each reason, then every 10×), never raised into a run loop."""
+flooding (the first of each reason, then at 10, 100, 1000, …), never raised into a run loop."""
 
 from __future__ import annotations
 
@@ -17,11 +17,13 @@ class Rejections:
         self.counts: Counter[str] = Counter()
         self.last: str = ""
 
-    def reject(self, reason: str, detail: str = "") -> None:
-        self.counts[reason] += 1
-        n = self.counts[reason]
+    def reject(self, reason: str, detail: str = "", count: int = 1) -> None:
+        """Count `count` refusals for `reason`; log when the total first reaches 1, 10, 100, …"""
+        before = self.counts[reason]
+        n = before + count
+        self.counts[reason] = n
         self.last = f"{self.what}: {reason}" + (f" ({detail})" if detail else "")
-        if n in (1, 10, 100, 1000) or n % 10000 == 0:
+        if before == 0 or len(str(n)) > len(str(before)):
             log.warning("%s [rejected %d× so far]", self.last, n)
 
     @property

@@ -47,12 +47,12 @@ def test_a_bad_fleet_file_names_file_and_key(tmp_path: Path, text: str, message:
 
 
 def test_fleet_vehicles_spawn_apart_with_their_own_seeds() -> None:
-    fleet = Fleet("iris", 3, autopilot="px4", instance=300, seed=10)
+    fleet = Fleet("iris", 3, autopilot="px4", instance=200, seed=10)
     try:
         positions = [w.state.position[0].tolist() for w in fleet.worlds]
         assert positions == [[0.0, 0.0, 0.0], [0.0, 3.0, 0.0], [0.0, 6.0, 0.0]]
         assert [w.seed for w in fleet.worlds] == [10, 11, 12]
-        assert [e.port for e in fleet.endpoints] == [4860, 4861, 4862]
+        assert [e.port for e in fleet.endpoints] == [4760, 4761, 4762]
         gyro = [w.readings.imu[0].gyro[0] for w in fleet.worlds]
         assert not np.array_equal(gyro[0], gyro[1])  # independent noise
     finally:
@@ -60,9 +60,9 @@ def test_fleet_vehicles_spawn_apart_with_their_own_seeds() -> None:
 
 
 def test_a_taken_port_is_a_clear_error() -> None:
-    first = Fleet("iris", 1, autopilot="px4", instance=310)
+    first = Fleet("iris", 1, autopilot="px4", instance=210)
     try:
-        with pytest.raises(OSError, match=re.escape("cannot listen on tcp:127.0.0.1:4870")):
-            Fleet("iris", 1, autopilot="px4", instance=310)
+        with pytest.raises(OSError, match=re.escape("cannot listen on tcp:127.0.0.1:4770")):
+            Fleet("iris", 1, autopilot="px4", instance=210)
     finally:
         first.stop()

@@ -87,6 +87,11 @@ class Fleet:
         self.worlds: list[World] = []
         self.servers: list[VehicleServer] = []
         self.endpoints: list[Endpoint] = []
+        if instance < 0 or instance + len(specs) > 254:
+            raise ValueError(
+                f"PX4 instances {instance}…{instance + len(specs) - 1} need MAVLink system ids up to "
+                f"{instance + len(specs)}: at most 254 (instance + count ≤ 254)"
+            )
         for i, spec in enumerate(specs):
             world = World(spec.vehicle, 1, seed=spec.seed, environment=environment)
             yaw = math.radians(spec.yaw_deg)

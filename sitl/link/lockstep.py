@@ -23,6 +23,7 @@ import math
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +34,7 @@ from sitl.link.hil import HilEncoder, specific_force_to_ned_acceleration
 from sitl.link.mavlink import Decoder, Encoder
 from sitl.link.transport import Peer, PeerGoneError
 from sitl.model import params as P
+from sitl.rejections import Rejections
 from sitl.world import World
 
 log = logging.getLogger("sitl.link")
@@ -83,7 +85,8 @@ class VehicleServer:
         self.config = config
         self.label = label
         self.initial = dict(initial or {})
-        self.stats = SessionStats()
+        self.rejections = Rejections(f"{label}: input")
+        self.stats = SessionStats(rejected=self.rejections.counts)
         self.encoder = Encoder(config.system_id, SIMULATOR_COMPONENT)
         self.hil = HilEncoder(0)
         self.last_sent = LinkEnd()
@@ -97,17 +100,20 @@ class VehicleServer:
         self._armed = False
         self.lockstep = False
         self.waiting_since: tuple[int, float] | None = None
+        self._preempt: Callable[[], bool] | None = None
 
     # --- one connected peer -------------------------------------------------------------
-    def serve(self, peer: Peer, stop: threading.Event) -> None:
-        """Run the contract with `peer` until it goes away or `stop` is set."""
+    def serve(self, peer: Peer, stop: threading.Event, preempt: Callable[[], bool] | None = None) -> None:
+        """Run the contract with `peer` until it goes away or `stop` is set; a stalled session
+        also ends when `preempt()` says a new peer is waiting (a PX4 rebooted without closing)."""
+        self._preempt = preempt
         self.stats.sessions += 1
         if self.stats.sessions > 1 and self.config.on_reconnect == "reset":
             self.world.reset(**self.initial)
             log.info("%s: new peer %s: vehicle reset to its initial state", self.label, peer.label)
         else:
             log.info("%s: peer %s connected", self.label, peer.label)
-        decoder = Decoder()
+        decoder = Decoder(rejections=self.rejections)
         self.hil = HilEncoder(0)
         self._next_truth_us = self._next_heartbeat_us = self.world.time_us
         self.lockstep = False
@@ -132,9 +138,6 @@ class VehicleServer:
                 self._step_and_send(peer)
         except PeerGoneError as e:
             log.warning("%s: %s at sim t=%d µs; waiting for the next connection", self.label, e, self.world.time_us)
-        finally:
-            for reason, n in decoder.rejected.items():
-                self.stats.rejected[reason] += n
 
     def _boot_wait(self, wall0: float, sim0: int) -> float:
         """Before lockstep, sensors flow at wall-clock pace (at least real time while PX4 boots)."""
@@ -186,6 +189,11 @@ class VehicleServer:
                         self.waiting_since = None
                     return True
             now = time.monotonic()
+            if now >= next_report and self._preempt is not None and self._preempt():
+                log.warning(
+                    "%s: a new peer is waiting while %s is silent: ending the stalled session", self.label, peer.label
+                )
+                return False
             if now >= next_report:
                 self.waiting_since = (t, started)
                 self.stats.stalls += 1
@@ -208,16 +216,11 @@ class VehicleServer:
         self.last_received = LinkEnd(name, getattr(msg, "time_usec", None), time.monotonic())
         if name == "HIL_ACTUATOR_CONTROLS":
             if msg.time_usec > self.world.time_us:  # PX4 answers sensors it has seen, never later ones
-                self.stats.rejected["HIL_ACTUATOR_CONTROLS from the future"] += 1
+                self.rejections.reject("HIL_ACTUATOR_CONTROLS from the future", f"t={msg.time_usec} µs")
                 return False
             controls = np.asarray(msg.controls[: len(self._controls)], dtype=float)
             if not np.all(np.isfinite(controls)):
-                self.stats.rejected["non-finite HIL_ACTUATOR_CONTROLS"] += 1
-                log.warning(
-                    "%s: refused HIL_ACTUATOR_CONTROLS with non-finite controls %s; holding the last",
-                    self.label,
-                    controls.tolist(),
-                )
+                self.rejections.reject("non-finite HIL_ACTUATOR_CONTROLS", f"{controls.tolist()}; holding the last")
                 return False
             self._controls[:] = controls
             self._controls_time_us = int(msg.time_usec)
@@ -265,7 +268,9 @@ class VehicleServer:
             if msg is not None:
                 frames.append(self._send(peer, msg, t))
         if self._truth_interval is not None and t >= self._next_truth_us:
-            self._next_truth_us = t + self._truth_interval
+            self._next_truth_us += self._truth_interval  # on average exactly the asked rate
+            if self._next_truth_us <= t:
+                self._next_truth_us = t + self._truth_interval
             truth = world.last_truth
             lat, lon, alt = ned_to_geodetic(truth.position[0], truth.home)
             acc = specific_force_to_ned_acceleration(truth, 0, float(world.sim.params.vehicle[0, P.GRAVITY]))

@@ -15,6 +15,8 @@ from collections import Counter
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.rejections import Rejections
+
 MAGIC_V1 = 0xFE
 MAGIC_V2 = 0xFD
 MAX_BUFFER = 1 << 20  # bytes kept while waiting for a frame's tail; beyond it the oldest go
@@ -23,19 +25,23 @@ MAX_BUFFER = 1 << 20  # bytes kept while waiting for a frame's tail; beyond it t
 class Decoder:
     """Bytes in, verified MAVLink messages out; `rejected` counts what was refused and why."""
 
-    def __init__(self, accept_v1: bool = True) -> None:
+    def __init__(self, accept_v1: bool = True, rejections: Rejections | None = None) -> None:
         self._mav = mavlink.MAVLink(None)
         self._mav.robust_parsing = True
         self._buffer = bytearray()
         self.accept_v1 = accept_v1
-        self.rejected: Counter[str] = Counter()
+        self.rejections = rejections or Rejections("MAVLink input")
         self.received = 0
+
+    @property
+    def rejected(self) -> Counter[str]:
+        return self.rejections.counts
 
     def feed(self, data: bytes) -> list[mavlink.MAVLink_message]:
         buf = self._buffer
         buf += data
         if len(buf) > MAX_BUFFER:
-            self.rejected["buffer overflow"] += len(buf) - MAX_BUFFER
+            self.rejections.reject("buffer overflow", count=len(buf) - MAX_BUFFER)
             del buf[: len(buf) - MAX_BUFFER]
         out: list[mavlink.MAVLink_message] = []
         i = 0
@@ -44,7 +50,7 @@ class Decoder:
             magic = buf[i]
             if magic != MAGIC_V2 and magic != MAGIC_V1:
                 j = _next_magic(buf, i + 1)
-                self.rejected["garbage bytes"] += j - i
+                self.rejections.reject("garbage bytes", count=j - i)
                 i = j
                 continue
             if magic == MAGIC_V2:
@@ -63,21 +69,21 @@ class Decoder:
                 j = self._verified_frame_after(buf, i + 1)
                 if j is None:
                     break
-                self.rejected["garbage bytes"] += j - i
+                self.rejections.reject("garbage bytes", count=j - i)
                 i = j
                 continue
             if magic == MAGIC_V1 and not self.accept_v1:
-                self.rejected["MAVLink 1 frame"] += 1
+                self.rejections.reject("MAVLink 1 frame", count=1)
                 i += 1
                 continue
             if msg_id not in mavlink.mavlink_map:
-                self.rejected["unknown message id"] += 1
+                self.rejections.reject("unknown message id", count=1)
                 i += 1
                 continue
             try:
                 msg = self._mav.decode(bytearray(buf[i : i + length]))
             except Exception as e:
-                self.rejected["bad CRC" if "CRC" in str(e) else "undecodable frame"] += 1
+                self.rejections.reject("bad CRC" if "CRC" in str(e) else "undecodable frame", count=1)
                 i += 1
                 continue
             out.append(msg)

@@ -4,6 +4,7 @@ serving one `VehicleServer`, one peer at a time, reconnections included, on its 
 from __future__ import annotations
 
 import logging
+import select
 import socket
 import threading
 
@@ -70,9 +71,18 @@ class Endpoint:
                 return
             peer = TcpPeer(conn, f"tcp peer {address[0]}:{address[1]}")
             try:
-                self.server.serve(peer, self._stop)
+                self.server.serve(peer, self._stop, preempt=self._new_peer_waiting)
+            except Exception:  # a bug must not take the port down with it: log it, serve the next peer
+                log.exception(
+                    "%s: session with %s failed; waiting for the next connection", self.server.label, peer.label
+                )
             finally:
                 peer.close()
+
+    def _new_peer_waiting(self) -> bool:
+        """Whether another peer is queued on the listening socket (a new PX4 boot)."""
+        ready, _, _ = select.select([self.sock], [], [], 0)
+        return bool(ready)
 
     def _serve_udp(self) -> None:
         peer = UdpPeer(self.sock, f"udp peer on {self.address}")
@@ -81,4 +91,10 @@ class Endpoint:
             if peer.remote is None:
                 peer.recv(0.2)
                 continue
-            self.server.serve(peer, self._stop)
+            try:
+                self.server.serve(peer, self._stop)
+            except Exception:
+                log.exception(
+                    "%s: session with %s failed; waiting for the next datagram", self.server.label, peer.label
+                )
+                peer.remote = None
