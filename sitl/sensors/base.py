@@ -160,7 +160,8 @@ class GaussMarkov:
         self._phi = self._scale = 0.0
         self._gain = np.zeros(())
 
-    def advance(self, dt_s: float) -> np.ndarray:
+    def coefficients(self, dt_s: float) -> tuple[float, np.ndarray]:
+        """(φ, noise gain per channel) for a step of dt_s, recomputed only when dt_s changes."""
         if dt_s != self._dt:
             self._dt = dt_s
             if np.isinf(self.tau_s):
@@ -168,8 +169,12 @@ class GaussMarkov:
             else:
                 self._phi = float(np.exp(-dt_s / self.tau_s))
                 self._scale = float(np.sqrt(self.tau_s / 2.0 * -np.expm1(-2.0 * dt_s / self.tau_s)))
-            self._gain = self.random_walk * self._scale
-        self.value = self._phi * self.value + self._gain * self.stream.draw()
+            self._gain = np.ascontiguousarray(np.broadcast_to(self.random_walk * self._scale, (self.stream.width,)))
+        return self._phi, self._gain
+
+    def advance(self, dt_s: float) -> np.ndarray:
+        phi, gain = self.coefficients(dt_s)
+        self.value = phi * self.value + gain * self.stream.draw()
         return self.value
 
 

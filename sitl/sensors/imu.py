@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sitl.config import Section
+from sitl.model._jit import njit
 from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth
 
 STANDARD_GRAVITY = 9.80665
@@ -112,18 +113,47 @@ class _Axis3:
         self.bias = GaussMarkov(streams.normal(name, instance, "bias", 3), walk, tau, initial)
         s = streams.normal_once(name, instance, "scale", 3) * scale
         m = streams.normal_once(name, instance, "misalignment", 3) * misalign
-        self.matrix = None
+        self.matrix = np.ascontiguousarray(np.broadcast_to(np.eye(3), (count, 3, 3)))
         if scale > 0.0 or misalign > 0.0:
-            self.matrix = (np.eye(3) + np.einsum("ni,ij->nij", s, np.eye(3))) @ (np.eye(3) + _skew(m))
+            self.matrix = np.ascontiguousarray(
+                (np.eye(3) + np.einsum("ni,ij->nij", s, np.eye(3))) @ (np.eye(3) + _skew(m))
+            )
+        self._no_vibration = np.zeros((count, 3))
 
     def measure(self, truth: np.ndarray, vibration: np.ndarray | None, dt: float) -> np.ndarray:
-        value = truth + self.bias.advance(dt)
-        if vibration is not None and self.vibration > 0.0:
-            value = value + self.vibration * vibration
-        if self.matrix is not None:
-            value = np.einsum("nij,nj->ni", self.matrix, value)
-        value = value + (self.density / np.sqrt(dt)) * self.white.draw()
-        return np.minimum(np.maximum(value, -self.limit), self.limit)
+        phi, gain = self.bias.coefficients(dt)
+        out = np.empty_like(truth)
+        shake = self._no_vibration if vibration is None else vibration
+        _measure_triad(
+            np.ascontiguousarray(truth),
+            self.bias.value,
+            phi,
+            gain,
+            self.bias.stream.draw(),
+            shake,
+            self.vibration,
+            self.matrix,
+            self.density / np.sqrt(dt),
+            self.white.draw(),
+            self.limit,
+            out,
+        )
+        return out
+
+
+@njit
+def _measure_triad(truth, bias, phi, gain, bias_noise, vibration, vibration_gain, matrix, sigma, white, limit, out):
+    """clip(M (truth + b + vibration) + σ w) with the bias b advanced in place: one fused pass
+    (the numpy form costs ~10 µs per triad in per-call overhead for a single vehicle)."""
+    for i in range(truth.shape[0]):
+        for k in range(3):
+            bias[i, k] = phi * bias[i, k] + gain[k] * bias_noise[i, k]
+        v0 = truth[i, 0] + bias[i, 0] + vibration_gain * vibration[i, 0]
+        v1 = truth[i, 1] + bias[i, 1] + vibration_gain * vibration[i, 1]
+        v2 = truth[i, 2] + bias[i, 2] + vibration_gain * vibration[i, 2]
+        for k in range(3):
+            value = matrix[i, k, 0] * v0 + matrix[i, k, 1] * v1 + matrix[i, k, 2] * v2 + sigma * white[i, k]
+            out[i, k] = min(max(value, -limit), limit)
 
 
 class Imu:
