@@ -10,10 +10,12 @@ HIL_SENSOR's `fields_updated` names the groups sampled at this instant, always w
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl.model.state import rotate_to_ned
+from sitl.model.rigid_body import rotate_body_to_ned
 from sitl.sensors import gps as gps_module
 from sitl.sensors import optical_flow as flow_module
 from sitl.sensors import rangefinder as range_module
@@ -108,31 +110,25 @@ class HilEncoder:
         return mavlink.MAVLink_hil_optical_flow_message(**flow_module.to_mavlink_fields(sample, self.i))
 
     def hil_state_quaternion(
-        self, truth: Truth, lat_lon_alt: tuple[float, float, float], acceleration_ned: np.ndarray
+        self, truth: Truth, lat_lon_alt: tuple[float, float, float], gravity: float
     ) -> mavlink.MAVLink_hil_state_quaternion_message:
-        """Ground truth: attitude, body rates, geodetic position, NED velocity, acceleration (mG)."""
+        """Ground truth: attitude, body rates, geodetic position, NED velocity, and the NED
+        acceleration a = R f + g e_down in mG (f the body specific force)."""
         i = self.i
-        q = truth.attitude[i]
-        w = truth.body_rate[i]
-        v = truth.velocity[i]
+        q = truth.attitude[i].tolist()
+        w = truth.body_rate[i].tolist()
+        v = truth.velocity[i].tolist()
+        f = truth.specific_force[i].tolist()
+        an, ae, ad = rotate_body_to_ned(q[0], q[1], q[2], q[3], f[0], f[1], f[2])
         lat, lon, alt = lat_lon_alt
-        acc = acceleration_ned * G_TO_MILLI_G
-        air = truth.velocity[i] - truth.wind[i]
-        speed_cm = round(float(np.hypot(air[0], air[1])) * 100.0)
+        air_n, air_e = v[0] - float(truth.wind[i, 0]), v[1] - float(truth.wind[i, 1])
+        speed_cm = min(round(math.hypot(air_n, air_e) * 100.0), 65535)
         return mavlink.MAVLink_hil_state_quaternion_message(
-            truth.time_us, [float(x) for x in q], float(w[0]), float(w[1]), float(w[2]),
-            round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0),
-            _int16(v[0] * 100.0), _int16(v[1] * 100.0), _int16(v[2] * 100.0),
-            min(speed_cm, 65535), min(speed_cm, 65535),
-            _int16(acc[0]), _int16(acc[1]), _int16(acc[2]),
+            truth.time_us, q, w[0], w[1], w[2], round(lat * 1e7), round(lon * 1e7), round(alt * 1000.0),
+            _int16(v[0] * 100.0), _int16(v[1] * 100.0), _int16(v[2] * 100.0), speed_cm, speed_cm,
+            _int16(an * G_TO_MILLI_G), _int16(ae * G_TO_MILLI_G), _int16((ad + gravity) * G_TO_MILLI_G),
         )  # fmt: skip
 
 
-def specific_force_to_ned_acceleration(truth: Truth, i: int, gravity: float) -> np.ndarray:
-    """Acceleration in NED (m/s²) from the body specific force: a = R f + g e_down."""
-    f = rotate_to_ned(truth.attitude[i : i + 1], truth.specific_force[i : i + 1])[0]
-    return f + np.array([0.0, 0.0, gravity])
-
-
 def _int16(x: float) -> int:
-    return int(max(-32768, min(32767, round(float(x)))))
+    return max(-32768, min(32767, round(x)))

@@ -30,7 +30,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.env.geodesy import ned_to_geodetic
-from sitl.link.hil import HilEncoder, specific_force_to_ned_acceleration
+from sitl.link.hil import HilEncoder
 from sitl.link.mavlink import Decoder, Encoder
 from sitl.link.transport import Peer, PeerGoneError
 from sitl.model import params as P
@@ -51,6 +51,9 @@ class LinkEnd:
     name: str = "nothing yet"
     sim_us: int | None = None
     wall: float | None = None
+
+    def update(self, name: str, sim_us: int | None, wall: float) -> None:
+        self.name, self.sim_us, self.wall = name, sim_us, wall
 
     def describe(self, now: float) -> str:
         if self.wall is None:
@@ -96,6 +99,7 @@ class VehicleServer:
         self._next_heartbeat_us = 0
         self._controls = np.zeros(world.vehicle.channel_count)
         self._zero_speeds = np.zeros(world.vehicle.rotor_count)
+        self._gravity = float(world.sim.params.vehicle[0, P.GRAVITY])
         self._controls_time_us = -1  # time_usec of the last controls taken
         self._armed = False
         self.lockstep = False
@@ -213,14 +217,14 @@ class VehicleServer:
         """Apply one message from the peer; True when it was a (valid) HIL_ACTUATOR_CONTROLS."""
         name = msg.get_type()
         self.stats.received[name] += 1
-        self.last_received = LinkEnd(name, getattr(msg, "time_usec", None), time.monotonic())
+        self.last_received.update(name, getattr(msg, "time_usec", None), time.monotonic())
         if name == "HIL_ACTUATOR_CONTROLS":
             if msg.time_usec > self.world.time_us:  # PX4 answers sensors it has seen, never later ones
                 self.rejections.reject("HIL_ACTUATOR_CONTROLS from the future", f"t={msg.time_usec} µs")
                 return False
-            controls = np.asarray(msg.controls[: len(self._controls)], dtype=float)
-            if not np.all(np.isfinite(controls)):
-                self.rejections.reject("non-finite HIL_ACTUATOR_CONTROLS", f"{controls.tolist()}; holding the last")
+            controls = msg.controls[: len(self._controls)]
+            if not all(map(math.isfinite, controls)):
+                self.rejections.reject("non-finite HIL_ACTUATOR_CONTROLS", f"{list(controls)}; holding the last")
                 return False
             self._controls[:] = controls
             self._controls_time_us = int(msg.time_usec)
@@ -240,7 +244,7 @@ class VehicleServer:
     def _send(self, peer: Peer, msg: mavlink.MAVLink_message, time_us: int) -> bytes:
         name = msg.get_type()
         self.stats.sent[name] += 1
-        self.last_sent = LinkEnd(name, time_us, time.monotonic())
+        self.last_sent.update(name, time_us, time.monotonic())
         return self.encoder.pack(msg)
 
     def _step_and_send(self, peer: Peer) -> None:
@@ -273,10 +277,8 @@ class VehicleServer:
                 self._next_truth_us = t + self._truth_interval
             truth = world.last_truth
             lat, lon, alt = ned_to_geodetic(truth.position[0], truth.home)
-            acc = specific_force_to_ned_acceleration(truth, 0, float(world.sim.params.vehicle[0, P.GRAVITY]))
-            frames.append(
-                self._send(peer, self.hil.hil_state_quaternion(truth, (float(lat), float(lon), float(alt)), acc), t)
-            )
+            msg = self.hil.hil_state_quaternion(truth, (float(lat), float(lon), float(alt)), self._gravity)
+            frames.append(self._send(peer, msg, t))
         sensor = self.hil.hil_sensor(t)
         if sensor is not None:  # last: PX4 advances its clock on it, so the rest is already there
             frames.append(self._send(peer, sensor, t))

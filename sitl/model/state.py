@@ -177,7 +177,3 @@ def rotate_to_body(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rᵀ(q) v for quaternions (N, 4) and NED vectors (N, 3) (the core's own rotation)."""
     return rotate_batch(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float), True)
 
-
-def rotate_to_ned(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """R(q) v for quaternions (N, 4) and body vectors (N, 3)."""
-    return rotate_batch(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float), False)
