@@ -18,7 +18,7 @@ from sitl.model.seed000 import (
     seed_angles_from_zyx,
     zyx_kinematics_matrix,
 )
-from sitl.model.state import euler_to_quaternion, quaternion_to_euler, quaternion_to_matrix
+from sitl.model.state import euler_to_quaternion, quaternion_multiply, quaternion_to_euler, quaternion_to_matrix
 
 RNG_SEED = 20240607
 
@@ -61,19 +61,6 @@ def angular_acceleration_as_printed(Ix, Iy, Iz, Ixz, omega, moment) -> np.ndarra
     )
 
 
-def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
-
-
 def integrate_quaternion(q0: np.ndarray, rates_fn, t_end: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Reference quaternion path: RK4 on q̇ = ½ q ⊗ [0, ω(t)], renormalised each step."""
     n = round(t_end / dt)
@@ -82,7 +69,7 @@ def integrate_quaternion(q0: np.ndarray, rates_fn, t_end: float, dt: float) -> t
     out[0] = q
 
     def f(t, q):
-        return 0.5 * quat_mul(q, np.concatenate([[0.0], rates_fn(t)]))
+        return 0.5 * quaternion_multiply(q, np.concatenate([[0.0], rates_fn(t)]))
 
     for k in range(n):
         t = k * dt
@@ -283,7 +270,7 @@ def test_zyx_matrix_matches_the_package_quaternion_convention():
         q = euler_to_quaternion(a)
         qdot = (euler_to_quaternion(a + h * adot) - euler_to_quaternion(a - h * adot)) / (2 * h)
         conj = q * np.array([1.0, -1.0, -1.0, -1.0])
-        omega = 2.0 * quat_mul(conj, qdot)[1:]
+        omega = 2.0 * quaternion_multiply(conj, qdot)[1:]
         np.testing.assert_allclose(zyx_kinematics_matrix(a[0], a[1]) @ adot, omega, atol=1e-8)
 
 

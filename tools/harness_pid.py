@@ -33,6 +33,7 @@ import numpy as np
 
 from sitl.env.geodesy import Home, geodetic_to_ned
 from sitl.link.harness import HarnessClient, Observation
+from sitl.model.state import quaternion_multiply
 from sitl.vehicle import Vehicle, load_vehicle
 
 E_DOWN = np.array([0.0, 0.0, 1.0])
@@ -42,19 +43,6 @@ E_DOWN = np.array([0.0, 0.0, 1.0])
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a × b for 3-vectors (np.cross is general and ≈ 30 µs a call; this runs every step)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
 
 
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
@@ -271,7 +259,7 @@ class CascadedPid:
         """P on the quaternion error: q_e = q⁻¹ ⊗ q_sp is the body-frame rotation still to go;
         2·vec(q_e) is its rotation vector (≈ exact for small errors, and the sign of w picks the
         short way round). Yaw gets a lower gain: a quad's yaw authority is its rotors' drag."""
-        q_error = quat_multiply(quat_conjugate(state.attitude), attitude_sp)
+        q_error = quaternion_multiply(quat_conjugate(state.attitude), attitude_sp)
         rate = 2.0 * math.copysign(1.0, q_error[0]) * self.kp_att * q_error[1:]
         rate = np.clip(rate, -self.max_rate, self.max_rate)
         self.rate_setpoint = rate

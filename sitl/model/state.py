@@ -158,6 +158,21 @@ def quaternion_to_euler(q: np.ndarray) -> np.ndarray:
     return np.stack([roll, pitch, yaw], -1)
 
 
+def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a ⊗ b of quaternions (…, 4) [w, x, y, z]."""
+    aw, ax, ay, az = np.moveaxis(np.asarray(a, dtype=float), -1, 0)
+    bw, bx, by, bz = np.moveaxis(np.asarray(b, dtype=float), -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        -1,
+    )
+
+
 def euler_to_quaternion(angles: np.ndarray) -> np.ndarray:
     """Quaternions [w, x, y, z] (…, 4) of ZYX (roll, pitch, yaw) angles (…, 3)."""
     roll, pitch, yaw = np.moveaxis(np.asarray(angles, dtype=float) * 0.5, -1, 0)
@@ -176,4 +191,3 @@ def euler_to_quaternion(angles: np.ndarray) -> np.ndarray:
 def rotate_to_body(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rᵀ(q) v for quaternions (N, 4) and NED vectors (N, 3) (the core's own rotation)."""
     return rotate_batch(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(v, dtype=float), True)
-

@@ -15,7 +15,7 @@ import numpy as np
 from sitl.config import Section
 from sitl.env import atmosphere
 from sitl.model.state import rotate_to_body
-from sitl.sensors.base import Schedule, Streams, Truth
+from sitl.sensors.base import Sensor, Streams, Truth
 
 
 @dataclass(frozen=True)
@@ -49,13 +49,11 @@ class Sample:
         return self.differential_pressure_pa / 100.0
 
 
-class Airspeed:
+class Airspeed(Sensor):
     name = "airspeed"
 
     def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0) -> None:
-        self.config = config
-        self.instance = instance
-        self.schedule = Schedule(config.rate_hz)
+        super().__init__(config, streams, count, instance)
         self.white = streams.normal(self.name, instance, "white", 1)
 
     def update(self, truth: Truth) -> Sample | None:

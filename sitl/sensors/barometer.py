@@ -16,7 +16,7 @@ import numpy as np
 
 from sitl.config import Section
 from sitl.env import atmosphere
-from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth
+from sitl.sensors.base import GaussMarkov, Sensor, Streams, Truth
 
 
 @dataclass(frozen=True)
@@ -58,13 +58,11 @@ class Sample:
         return self.pressure_pa / 100.0
 
 
-class Barometer:
+class Barometer(Sensor):
     name = "baro"
 
     def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0) -> None:
-        self.config = config
-        self.instance = instance
-        self.schedule = Schedule(config.rate_hz)
+        super().__init__(config, streams, count, instance)
         self.white = streams.normal(self.name, instance, "white", 1)
         self.temperature_noise = streams.normal(self.name, instance, "temperature", 1)
         self.drift = GaussMarkov(streams.normal(self.name, instance, "drift", 1), config.drift_pa, config.drift_tau_s)

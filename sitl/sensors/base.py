@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -137,6 +138,21 @@ class Schedule:
     @property
     def next_us(self) -> int:
         return self._start + round(self._count * 1e6 / self.rate_hz)
+
+
+class Sensor:
+    """What every sensor instance has: its settings, vehicle count, instance and schedule.
+    Subclasses set `name` (the stream namespace) and implement `update(truth)`."""
+
+    name = "sensor"
+
+    def __init__(self, config: Any, streams: Streams, count: int, instance: int = 0) -> None:
+        if streams.count != count:
+            raise ValueError(f"streams are for {streams.count} vehicles, the sensor for {count}")
+        self.config = config
+        self.count = count
+        self.instance = instance
+        self.schedule = Schedule(config.rate_hz)
 
 
 class GaussMarkov:

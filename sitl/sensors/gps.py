@@ -62,7 +62,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.config import Section
 from sitl.env.geodesy import ned_to_geodetic
-from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth, vehicle_mask
+from sitl.sensors.base import GaussMarkov, Sensor, Streams, Truth, vehicle_mask
 
 FIX_3D = mavlink.GPS_FIX_TYPE_3D_FIX
 NO_FIX = mavlink.GPS_FIX_TYPE_NO_FIX
@@ -161,18 +161,13 @@ class Sample:
     fix_type: np.ndarray  # (N,) int, GPS_FIX_TYPE_*
 
 
-class Gps:
+class Gps(Sensor):
     """A GPS receiver on N vehicles; `update` every physics step, a `Sample` when due."""
 
     name = "gps"
 
     def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0) -> None:
-        if streams.count != count:
-            raise ValueError(f"streams are for {streams.count} vehicles, the sensor for {count}")
-        self.config = config
-        self.count = count
-        self.instance = instance
-        self.schedule = Schedule(config.rate_hz)
+        super().__init__(config, streams, count, instance)
         c = config
         self._delay_us = round(c.delay_s * 1e6)
         self._white_sigma = np.array([c.noise_xy_m, c.noise_xy_m, c.noise_z_m])

@@ -23,7 +23,7 @@ import numpy as np
 
 from sitl.config import Section
 from sitl.model._jit import njit
-from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth
+from sitl.sensors.base import GaussMarkov, Sensor, Streams, Truth
 
 STANDARD_GRAVITY = 9.80665
 
@@ -156,15 +156,13 @@ def _measure_triad(truth, bias, phi, gain, bias_noise, vibration, vibration_gain
             out[i, k] = min(max(value, -limit), limit)
 
 
-class Imu:
+class Imu(Sensor):
     """One IMU instance (accelerometer + gyroscope) for N vehicles."""
 
     name = "imu"
 
     def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0) -> None:
-        self.config = config
-        self.instance = instance
-        self.schedule = Schedule(config.rate_hz)
+        super().__init__(config, streams, count, instance)
         c = config
         self.accel = _Axis3(
             "accel",

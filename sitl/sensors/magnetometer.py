@@ -18,7 +18,7 @@ from sitl.config import Section
 from sitl.env.geodesy import ned_to_geodetic
 from sitl.env.magnetic import MagneticField
 from sitl.model.state import rotate_to_body
-from sitl.sensors.base import GaussMarkov, Schedule, Streams, Truth
+from sitl.sensors.base import GaussMarkov, Sensor, Streams, Truth
 
 
 @dataclass(frozen=True)
@@ -54,15 +54,13 @@ class Sample:
     field: np.ndarray  # (N, 3) gauss, FRD
 
 
-class Magnetometer:
+class Magnetometer(Sensor):
     name = "mag"
 
     def __init__(
         self, config: Config, streams: Streams, count: int, instance: int = 0, model: MagneticField | None = None
     ) -> None:
-        self.config = config
-        self.instance = instance
-        self.schedule = Schedule(config.rate_hz)
+        super().__init__(config, streams, count, instance)
         self.model = model or MagneticField()
         self.white = streams.normal(self.name, instance, "white", 3)
         self.bias = GaussMarkov(streams.normal(self.name, instance, "bias", 3), config.random_walk, config.bias_tau_s)

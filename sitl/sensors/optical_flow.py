@@ -44,7 +44,7 @@ import numpy as np
 
 from sitl.config import Section
 from sitl.model._jit import njit
-from sitl.sensors.base import Schedule, Streams, Truth, vehicle_mask
+from sitl.sensors.base import Sensor, Streams, Truth, vehicle_mask
 from sitl.sensors.rangefinder import MIN_COSINE
 
 UNKNOWN_DISTANCE = -1.0
@@ -112,18 +112,13 @@ class Sample:
     time_delta_distance_us: int = 0
 
 
-class OpticalFlow:
+class OpticalFlow(Sensor):
     """A down-looking flow sensor on N vehicles; `update` every physics step, a `Sample` when due."""
 
     name = "optical_flow"
 
     def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0) -> None:
-        if streams.count != count:
-            raise ValueError(f"streams are for {streams.count} vehicles, the sensor for {count}")
-        self.config = config
-        self.count = count
-        self.instance = instance
-        self.schedule = Schedule(config.rate_hz)
+        super().__init__(config, streams, count, instance)
         self._flow_noise = streams.normal(self.name, instance, "flow", 2)
         self._gyro_noise = streams.normal(self.name, instance, "gyro", 3)
         self._lit = np.ones(count, dtype=bool)

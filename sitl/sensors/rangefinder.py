@@ -37,7 +37,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.config import Section
-from sitl.sensors.base import Schedule, Streams, Truth
+from sitl.sensors.base import Sensor, Streams, Truth
 
 MIN_COSINE = 1e-3  # beams flatter than this never meet the ground
 UINT8_MAX = 255
@@ -160,18 +160,13 @@ def beam_distance(truth: Truth, axis: np.ndarray) -> np.ndarray:
     return np.where(hits, height / np.where(hits, cosine, 1.0), np.inf)
 
 
-class Rangefinder:
+class Rangefinder(Sensor):
     """A rangefinder on N vehicles; `update` every physics step, a `Sample` when due."""
 
     name = "rangefinder"
 
     def __init__(self, config: Config, streams: Streams, count: int, instance: int = 0) -> None:
-        if streams.count != count:
-            raise ValueError(f"streams are for {streams.count} vehicles, the sensor for {count}")
-        self.config = config
-        self.count = count
-        self.instance = instance
-        self.schedule = Schedule(config.rate_hz)
+        super().__init__(config, streams, count, instance)
         self.axis = np.array(config.axis, dtype=float)
         self.orientation, self.quaternion = orientation_of(self.axis)
         self._noise = streams.normal(self.name, instance, "distance", 1)
