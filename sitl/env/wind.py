@@ -298,7 +298,7 @@ class WindConfig:
                     Gust(
                         start_s=table.number("start_s", min=0.0),
                         duration_s=table.number("duration_s", positive=True),
-                        velocity=tuple(float(v) for v in table.vector("velocity", 3)),
+                        velocity=_triple(table.vector("velocity", 3)),
                         shape=table.string("shape", "bump", choices=("bump", "ramp")),
                     )
                 )
@@ -310,7 +310,7 @@ class WindConfig:
         else:
             w20 = TURBULENCE_W20[section.string("turbulence", "none", choices=tuple(TURBULENCE_W20))]
         section.finish()
-        return cls(velocity=tuple(float(v) for v in velocity), gusts=tuple(gusts), turbulence_w20=w20)
+        return cls(velocity=_triple(velocity), gusts=tuple(gusts), turbulence_w20=w20)
 
 
 # ----------------------------------------------------------------------------- the wind
@@ -375,3 +375,8 @@ class Wind:
         out[:, 1] = mean[1] + (s * uvw[:, 0] + c * uvw[:, 1])
         out[:, 2] = mean[2] + uvw[:, 2]
         return out
+
+
+def _triple(values: object) -> tuple[float, float, float]:
+    x, y, z = (float(v) for v in values)  # type: ignore[attr-defined]
+    return (x, y, z)

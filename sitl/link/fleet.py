@@ -39,7 +39,7 @@ def read_fleet_file(path: str) -> list[VehicleSpec]:
     """A fleet file: `[[vehicle]]` tables with `vehicle` (name or path), `position` [n, e, d] m,
     `yaw_deg` and `seed`; mistakes end in one ConfigError naming file and key."""
     top = Section(read_toml(Path(path)), path)
-    specs = []
+    specs: list[VehicleSpec] = []
     for table in top.tables("vehicle"):
         specs.append(
             VehicleSpec(

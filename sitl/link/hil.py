@@ -47,7 +47,9 @@ class HilEncoder:
         self._baro = (0.0, 0.0, 0.0)  # hPa, m, °C
         self._diff = 0.0
         self._fields = 0
-        self._gps = self._range = self._flow = None
+        self._gps: gps_module.Sample | None = None
+        self._range: range_module.Sample | None = None
+        self._flow: flow_module.Sample | None = None
 
     @property
     def imu_pending(self) -> bool:

@@ -66,11 +66,11 @@ class Decoder:
             if n - i < length:
                 # Incomplete — or a bogus header announcing bytes that never come (a lone start
                 # byte, a corrupted length). If a whole frame that verifies follows, this was garbage.
-                j = self._verified_frame_after(buf, i + 1)
-                if j is None:
+                later = self._verified_frame_after(buf, i + 1)
+                if later is None:
                     break
-                self.rejections.reject("garbage bytes", count=j - i)
-                i = j
+                self.rejections.reject("garbage bytes", count=later - i)
+                i = later
                 continue
             if magic == MAGIC_V1 and not self.accept_v1:
                 self.rejections.reject("MAVLink 1 frame", count=1)

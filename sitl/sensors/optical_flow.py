@@ -138,8 +138,9 @@ class OpticalFlow(Sensor):
 
     def update(self, truth: Truth) -> Sample | None:
         due = self.schedule.due(truth.time_us)
-        first = self._previous_us is None
-        dt = 0.0 if first else (truth.time_us - self._previous_us) * 1e-6
+        previous = self._previous_us
+        first = previous is None
+        dt = 0.0 if previous is None else (truth.time_us - previous) * 1e-6
         self._previous_us = truth.time_us
         c = self.config
         _integrate(

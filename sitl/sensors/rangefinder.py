@@ -74,7 +74,8 @@ def orientation_of(axis: np.ndarray) -> tuple[int, tuple[float, float, float, fl
         w, v = 0.0, np.array([0.0, 0.0, 1.0])
     q = np.array([w, *v])
     q /= np.linalg.norm(q)
-    return mavlink.MAV_SENSOR_ROTATION_CUSTOM, tuple(float(c) for c in q)
+    qw, qx, qy, qz = (float(c) for c in q)
+    return mavlink.MAV_SENSOR_ROTATION_CUSTOM, (qw, qx, qy, qz)
 
 
 @dataclass(frozen=True)
@@ -118,7 +119,7 @@ class Config:
             max_range_m=hi,
             noise_m=s.number("noise_m", d.noise_m, min=0.0),
             noise_per_m=s.number("noise_per_m", d.noise_per_m, min=0.0),
-            axis=tuple(float(a) for a in s.vector("axis", 3, list(d.axis), unit=True)),
+            axis=_axis(s.vector("axis", 3, list(d.axis), unit=True)),
             type=s.string("type", d.type, choices=tuple(TYPES)),
             fov_deg=s.number("fov_deg", d.fov_deg, min=0.0, max=180.0),
         )
@@ -224,3 +225,8 @@ def to_mavlink_fields(sample: Sample, i: int) -> dict[str, Any]:
         "quaternion": [float(q) for q in sample.quaternion],
         "signal_quality": int(sample.signal_quality[i]),
     }
+
+
+def _axis(v: np.ndarray) -> tuple[float, float, float]:
+    x, y, z = (float(c) for c in v)
+    return (x, y, z)
