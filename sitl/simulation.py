@@ -15,7 +15,7 @@ from sitl.model import ACTUATORS, ROTOR_SPEEDS, Outputs, State, StateError, outp
 from sitl.model.batch import run_batch
 from sitl.model.integrators import METHODS, WORK_ROWS, accept_commands
 from sitl.model.layout import row_size
-from sitl.model.params import DENSITY_REFERENCE, GROUND_DOWN, ModelParams
+from sitl.model.params import DENSITY_REFERENCE, GRAVITY, GROUND_DOWN, ModelParams
 from sitl.rejections import Rejections
 from sitl.vehicle import Vehicle, load_vehicle
 
@@ -96,7 +96,7 @@ class Simulation:
         self._actuators[:] = 0.0
         self._speeds[:] = 0.0
         self._out[:] = 0.0
-        self._out[:, 2] = -self.vehicle.gravity * self.state.landed
+        self._out[:, 2] = -self.params.column(GRAVITY) * self.state.landed  # at rest: (0, 0, −g)
 
     def step(
         self,
