@@ -1,0 +1,63 @@
+"""`sitl run --autopilot px4` end to end, as a user runs it: a process PX4 connects to."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+from px4_double import Px4Double
+from test_px4_bridge import free_instance
+
+
+def test_sitl_run_serves_px4_and_reports_on_exit() -> None:
+    instance = free_instance(1, low=120, high=240)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", "run", "--autopilot", "px4", "--instance", str(instance), "--speed", "max"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    double = Px4Double(4560 + instance, armed_after_us=200_000, motor_command=lambda _t, _s: [0.8] * 4)
+    try:
+        double.start()
+        double.wait_sensors(500, timeout=60.0)
+        double.check_timestamps()
+        double.check_field_groups()
+        double.check_imu_varies()
+    finally:
+        double.stop()
+        time.sleep(0.2)
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=30)
+    assert process.returncode == 0, err
+    assert f"waits for PX4 on tcp:127.0.0.1:{4560 + instance}" in out
+    assert "PX4_SIM_MODEL=none_iris" in out
+    assert "vehicle 0:" in err and "1 session(s)" in err
+    assert "Traceback" not in err
+    steps = int(err.split("vehicle 0: ")[1].split(" steps")[0])
+    assert steps >= 500
+
+
+def test_a_taken_port_is_one_clear_line() -> None:
+    instance = free_instance(1, low=120, high=240)
+    first = subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", "run", "--autopilot", "px4", "--instance", str(instance)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        time.sleep(3.0 if os.environ.get("CI") else 2.0)
+        second = subprocess.run(
+            [sys.executable, "-m", "sitl.cli", "run", "--autopilot", "px4", "--instance", str(instance)],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert second.returncode == 2
+        assert f"cannot listen on tcp:127.0.0.1:{4560 + instance}" in second.stderr
+        assert "Traceback" not in second.stderr
+    finally:
+        first.send_signal(signal.SIGINT)
+        first.communicate(timeout=30)
