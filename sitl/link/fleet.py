@@ -87,7 +87,9 @@ class Fleet:
         self.worlds: list[World] = []
         self.servers: list[VehicleServer] = []
         self.endpoints: list[Endpoint] = []
-        if instance < 0 or instance + len(specs) > 254:
+        if instance < 0:
+            raise ValueError(f"the PX4 instance must be ≥ 0, got {instance}")
+        if instance + len(specs) > 254:
             raise ValueError(
                 f"PX4 instances {instance}…{instance + len(specs) - 1} need MAVLink system ids up to "
                 f"{instance + len(specs)}: at most 254 (instance + count ≤ 254)"
