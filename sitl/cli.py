@@ -260,6 +260,7 @@ def serve(args: argparse.Namespace) -> int:
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, terminate)
+    recording, recorders = _fleet_recording(args, fleet)
     fleet.start()
     try:
         fleet.join()
@@ -267,6 +268,7 @@ def serve(args: argparse.Namespace) -> int:
         pass
     finally:
         fleet.stop()
+        _close_recording(recording, recorders)
         for i, server in enumerate(fleet.servers):
             st = server.stats
             rejected = ", ".join(f"{k} {v}" for k, v in st.rejected.items()) or "none"
@@ -281,13 +283,22 @@ def serve(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     if args.autopilot == "px4" or args.harness is not None:
         return serve(args)
-    from sitl.demo import fly
     from sitl.world import World
 
     speed = _speed(args.speed)
     from sitl.env import EnvironmentConfig
 
     world = World(args.vehicle, seed=args.seed, environment=EnvironmentConfig(home=_home(args.home)))
+    recording, recorders = _demo_recording(args, world)
+    try:
+        return _demo(args, world, speed, recorders)
+    finally:
+        _close_recording(recording, recorders)
+
+
+def _demo(args: argparse.Namespace, world, speed: float | None, recorders: list) -> int:
+    from sitl.demo import fly
+
     sim = world.sim
     print(
         f"sitl: {sim.vehicle.name} on the built-in demonstration flight (take off, hold "
@@ -311,11 +322,112 @@ def run(args: argparse.Namespace) -> int:
             flush=True,
         )
     wall = time.perf_counter() - start
+    for recorder in recorders:
+        recorder.event(f"demonstration flight done: {sim.time_us * 1e-6:.2f} s of sim time")
     print(
         f"done: {sim.time_us * 1e-6:.2f} s of sim time in {wall:.2f} s of wall time "
         f"({sim.time_us * 1e-6 / wall:.1f}× real time)"
     )
     return 0
+
+
+def _open_recording(args: argparse.Namespace, name: str):
+    """The `--rerun` sinks as one recording (None without `--rerun`); says where it goes."""
+    if not getattr(args, "rerun", None):
+        return None
+    from sitl.viz.sinks import Recording
+
+    recording = Recording(args.rerun, name=name)
+    for line in recording.describe():
+        print(f"sitl: rerun: {line}", flush=True)
+    return recording
+
+
+def _demo_recording(args: argparse.Namespace, world) -> tuple:
+    recording = _open_recording(args, f"sitl run {world.vehicle.name} (demonstration flight)")
+    if recording is None:
+        return None, []
+    import signal
+
+    from sitl.demo import altitude_profile
+    from sitl.viz.recorder import FlightRecorder
+
+    def terminate(*_: object) -> None:  # SIGTERM ends the run like Ctrl-C: the recording is closed
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminate)
+    try:
+        recorder = FlightRecorder(world, recording, attach=False)
+        recorder.capture_logs("sitl")
+    except BaseException:
+        recording.close()
+        raise
+    dt_us = world.sim.dt_us
+
+    def setpoint(w) -> None:  # what the demo's altitude loop aimed at during the step just taken
+        target = altitude_profile((w.time_us - dt_us) * 1e-6, args.altitude, args.duration)
+        recorder.set_setpoint((0.0, 0.0, -target))
+
+    world.add_observer(setpoint)
+    world.add_observer(recorder.step)
+    recorder.event(
+        f"demonstration flight: take off, hold {args.altitude:g} m, land ({args.duration:g} s, seed {args.seed})"
+    )
+    return recording, [recorder]
+
+
+def _fleet_recording(args: argparse.Namespace, fleet) -> tuple:
+    """One recording for the whole fleet: a recorder per vehicle (`vehicle_i`), the link's
+    warnings (lockstep stalls, rejected input) and arming in each vehicle's event log."""
+    names = ", ".join(sorted({w.vehicle.name for w in fleet.worlds}))
+    what = "PX4" if args.harness is None else "harness"
+    recording = _open_recording(args, f"sitl run {names} ({len(fleet.worlds)} vehicle(s), {what})")
+    if recording is None:
+        return None, []
+    from sitl.viz.recorder import record_fleet
+
+    try:
+        return recording, record_fleet(fleet, recording)
+    except BaseException:
+        recording.close()
+        raise
+
+
+def _close_recording(recording, recorders: list) -> None:
+    """Send what is buffered and close the recording (footer written): normal end, Ctrl-C, errors."""
+    for recorder in recorders:
+        recorder.close()
+    if recording is not None:
+        recording.close()
+        dropped = sum(r.dropped_batches for r in recorders)
+        files = ", ".join(recording.files)
+        if files:
+            print(
+                f"sitl: rerun: recording saved to {files} (open with `sitl view {recording.files[0]}`)", file=sys.stderr
+            )
+        if dropped:
+            print(f"sitl: rerun: {dropped} batch(es) could not be sent (see the warnings above)", file=sys.stderr)
+
+
+def view(args: argparse.Namespace) -> int:
+    """`sitl view FILE.rrd`: open a recording in the Rerun viewer (its gRPC port on 127.0.0.1)."""
+    import os
+    import subprocess
+    from pathlib import Path
+
+    from sitl.viz.sinks import LOCALHOST, rerun_executable
+
+    path = Path(args.file)
+    if not path.is_file():
+        print(f"sitl: error: {args.file}: no such recording file", file=sys.stderr)
+        return EXIT_USAGE
+    command = [*rerun_executable(), "--bind", LOCALHOST, str(path), *args.rerun_args]
+    env = {**os.environ, "RERUN_APP_ONLY": "true"}
+    try:
+        return subprocess.run(command, env=env, check=False).returncode
+    except FileNotFoundError:
+        print("sitl: error: the `rerun` viewer was not found (pip install rerun-sdk)", file=sys.stderr)
+        return EXIT_USAGE
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -349,7 +461,21 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--stall-timeout", type=float, default=1.0, help="wall seconds before a lockstep stall is reported")
     p.add_argument("--log-level", default="info", choices=("debug", "info", "warning", "error"))
+    p.add_argument(
+        "--rerun",
+        action="append",
+        metavar="SINK",
+        help="record the run to Rerun; repeat for several sinks: spawn[:PORT] (a local viewer), "
+        "serve[:[HOST:]PORT] (a gRPC server, 127.0.0.1:9876 unless a HOST is given), "
+        "connect[:URL] (a running viewer or server), save:PATH.rrd (a file). "
+        "e.g. --rerun spawn --rerun save:flight.rrd",
+    )
     p.set_defaults(func=run)
+
+    p = sub.add_parser("view", help="open a Rerun recording (.rrd) in the viewer")
+    p.add_argument("file", metavar="FILE.rrd")
+    p.add_argument("rerun_args", nargs=argparse.REMAINDER, help="passed on to `rerun` (e.g. --web-viewer)")
+    p.set_defaults(func=view)
 
     vehicle = sub.add_parser("vehicle", help="inspect vehicle definitions").add_subparsers(dest="action")
     p = vehicle.add_parser("list", help="shipped vehicles")
@@ -383,6 +509,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _exit_if_stuck(code: int) -> int:
+    """A live Rerun peer that stopped reading would hold the interpreter's exit forever (the SDK
+    waits for it); the files are complete by now, so leave without waiting."""
+    viz = sys.modules.get("sitl.viz.sinks")
+    if viz is not None and viz.STUCK:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        import os
+
+        os._exit(code)
+    return code
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -392,13 +531,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         parser.parse_args([*(argv or sys.argv[1:]), "--help"])
     try:
-        return int(args.func(args))
+        return _exit_if_stuck(int(args.func(args)))
     except ConfigError as e:
         print(f"sitl: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("sitl: interrupted", file=sys.stderr)
-        return 130
+        return _exit_if_stuck(130)
     except BrokenPipeError:  # `sitl vehicle show iris | head`
         return 0
 

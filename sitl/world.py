@@ -8,6 +8,7 @@ nothing here keeps another clock.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from typing import Any
 
 import numpy as np
@@ -20,9 +21,16 @@ from sitl.sensors.suite import Readings, SensorSuite
 from sitl.simulation import Simulation
 from sitl.vehicle import Vehicle, load_vehicle
 
+Observer = Callable[["World"], None]
+
 
 class World:
-    """N vehicles of one kind with environment and sensors; `step` returns the due samples."""
+    """N vehicles of one kind with environment and sensors; `step` returns the due samples.
+
+    Observers (`observers=[fn]` or `add_observer(fn)`) are called as `fn(world)` after every step,
+    once the new truth and readings are in place (a flight recorder, a checker). They must not
+    raise; they run in the stepping thread, in the order they were added.
+    """
 
     def __init__(
         self,
@@ -33,8 +41,10 @@ class World:
         environment: EnvironmentConfig | None = None,
         dt_us: int = 4000,
         overrides: dict[str, Any] | None = None,
+        observers: Iterable[Observer] = (),
         **simulation: Any,
     ) -> None:
+        self._observers: list[Observer] = list(observers)
         self.vehicle = load_vehicle(vehicle, overrides)
         self.environment = environment or EnvironmentConfig()
         params = self.vehicle.params()
@@ -62,6 +72,16 @@ class World:
         from the same seeds: a reset world replays bit for bit."""
         self.sim.reset(**initial)
         self._start_sensors()
+
+    def add_observer(self, fn: Observer) -> Observer:
+        """Call `fn(world)` after every step from now on; returns `fn`."""
+        self._observers.append(fn)
+        return fn
+
+    def remove_observer(self, fn: Observer) -> None:
+        """Stop calling `fn` (no error when it is not attached)."""
+        if fn in self._observers:
+            self._observers.remove(fn)
 
     @property
     def time_us(self) -> int:
@@ -98,4 +118,6 @@ class World:
         self.sim.step(actuators, rotor_speeds=rotor_speeds, wind=self.wind, air_density=density)
         self.last_truth = self.truth()
         self.readings = self.sensors.update(self.last_truth)
+        for fn in self._observers:
+            fn(self)
         return self.readings

@@ -1,0 +1,58 @@
+"""The default Rerun layout of a flight: the NED world in 3D, the event log, and time series.
+
+The plots are organized by quantity (`/plots/<quantity>/<vehicle>/<source>`), so one panel shows
+every vehicle of a fleet and every source of a quantity (truth against the sensor that measures
+it) without the blueprint knowing how many vehicles there are. Logged flights converted by
+`sitl import-log` use the same entity paths and therefore the same layout.
+"""
+
+from __future__ import annotations
+
+import rerun.blueprint as rrb
+
+from sitl.viz.recorder import TIMELINE
+
+# (tab, [(panel name, entity origin), …]): what the right-hand side of the layout shows
+PANELS: list[tuple[str, list[tuple[str, str]]]] = [
+    ("attitude", [
+        ("roll / pitch / yaw (°)", "/plots/attitude"),
+        ("body rates: truth, gyro (°/s)", "/plots/body_rate"),
+    ]),
+    ("position", [
+        ("position NED: truth, GPS (m)", "/plots/position"),
+        ("altitude: truth, baro, GPS, setpoint (m)", "/plots/altitude"),
+    ]),
+    ("velocity", [
+        ("velocity NED: truth, GPS (m/s)", "/plots/velocity"),
+        ("specific force: truth, accelerometer (m/s²)", "/plots/accel"),
+    ]),
+    ("rotors", [("rotor speeds (rad/s)", "/plots/rotor_speed"), ("actuator commands", "/plots/actuators")]),
+    ("GPS", [
+        ("GPS fix: latitude °, longitude °, altitude MSL m", "/plots/gps"),
+        ("global estimate: latitude °, longitude °, altitude MSL m (logs)", "/plots/global"),
+    ]),
+    ("power & mag", [("battery (V, A)", "/plots/battery"), ("magnetometer (G)", "/plots/mag")]),
+]  # fmt: skip
+
+
+def default_blueprint(*, collapse_panels: bool = False) -> rrb.Blueprint:
+    """3D view of the world (NED, ground grid, vehicles, trails) above the event log, next to
+    tabs of time-series panels; the time panel on `sim_time`."""
+    world = rrb.Spatial3DView(
+        name="world (NED)",
+        origin="/world",
+        line_grid=rrb.LineGrid3D(visible=True, spacing=1.0),
+    )
+    events = rrb.TextLogView(name="events", origin="/events")
+    tabs = rrb.Tabs(
+        *[
+            rrb.Vertical(*[rrb.TimeSeriesView(name=title, origin=origin) for title, origin in panels], name=tab)
+            for tab, panels in PANELS
+        ],
+        active_tab=0,
+    )
+    return rrb.Blueprint(
+        rrb.Horizontal(rrb.Vertical(world, events, row_shares=[3, 1]), tabs, column_shares=[3, 2]),
+        rrb.TimePanel(timeline=TIMELINE),
+        collapse_panels=collapse_panels,
+    )

@@ -1,0 +1,755 @@
+"""A flight recorder: every step of a `World` into Rerun, without slowing the simulator.
+
+`FlightRecorder(world, sinks)` attaches itself as an observer of the world. Every step it copies
+the state row, the kernel outputs, the held actuator commands and whatever sensor samples came
+due into preallocated numpy buffers (≈ 1 µs: a few small array copies, nothing allocated). A
+batch is sent with `rr.send_columns`, one chunk per entity, when the buffers hold `batch_s` of
+sim time, when `latency_s` of wall time has passed since the last batch (so a live viewer stays
+current at real-time speed), on `flush()` and on `close()`. The buffers are reused: memory is
+bounded by `batch_s` whatever the flight's length. The live sinks are the SDK's own
+asynchronous gRPC client and server, so a slow or absent viewer costs the step nothing but the
+batch encoding; a batch that fails is counted, logged once per power of ten, and dropped — the
+recorder never raises into the step.
+
+What is logged (vehicle `v`, e.g. `vehicle_0`; angles in degrees, everything else SI):
+
+    /world                        ViewCoordinates.FRD (the world is NED), ground grid
+    /world/v                      Transform3D (translation NED, quaternion xyzw), TransformAxes3D
+    /world/v/body, /arms          the airframe (static)
+    /world/v/rotors               Ellipsoids3D discs at the mixer's rotor positions, coloured by speed
+    /world/trails/v               LineStrips3D: the last `trail_s` of the trajectory
+    /world/setpoints/v            Points3D: the position setpoint, when one is known
+    /plots/attitude/v             roll, pitch, yaw
+    /plots/body_rate/v/{truth,imu}  p, q, r: truth and gyro
+    /plots/accel/v/{truth,imu}    specific force: truth and accelerometer (FRD)
+    /plots/position/v/{truth,gps} north, east, down
+    /plots/velocity/v/{truth,gps} north, east, down
+    /plots/altitude/v/{truth,baro,gps,setpoint}  above home
+    /plots/rotor_speed/v          one series per rotor, rad/s
+    /plots/actuators/v            one series per channel, normalized
+    /plots/battery/v              voltage, current
+    /plots/mag/v                  magnetometer, gauss
+    /plots/gps/v                  the GPS fix as reported: latitude °, longitude °, altitude MSL m
+    /events/v                     TextLog: take-off, landing, arming, resets, link warnings, `event()`
+
+Timelines: `sim_time` (a duration, exactly the integer µs of sim time) and `step` (a sequence
+that keeps counting across vehicle resets, when sim time starts again from 0).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import rerun as rr
+
+from sitl.model import layout as L
+from sitl.model.state import quaternion_to_euler
+from sitl.viz import columns as C
+
+log = logging.getLogger("sitl.viz")
+
+TIMELINE = "sim_time"
+SEQUENCE = "step"
+LEVELS = {"TRACE", "DEBUG", "INFO", "WARN", "ERROR", "CRITICAL"}
+PALETTE = [  # one colour per vehicle (RGB)
+    (31, 119, 180),
+    (255, 127, 14),
+    (44, 160, 44),
+    (214, 39, 40),
+    (148, 103, 189),
+    (140, 86, 75),
+    (227, 119, 194),
+    (127, 127, 127),
+]
+
+
+def level_name(level: int | str) -> str:
+    """A Rerun TextLog level from a `logging` level or a name ("warning" → "WARN")."""
+    if isinstance(level, int):
+        if level >= logging.CRITICAL:
+            return "CRITICAL"
+        if level >= logging.ERROR:
+            return "ERROR"
+        if level >= logging.WARNING:
+            return "WARN"
+        if level >= logging.INFO:
+            return "INFO"
+        return "DEBUG"
+    name = str(level).upper()
+    name = {"WARNING": "WARN", "FATAL": "CRITICAL"}.get(name, name)
+    if name not in LEVELS:
+        raise ValueError(f"level must be one of {sorted(LEVELS)} or a logging level, got {level!r}")
+    return name
+
+
+def _rgba(rgb: tuple[int, int, int], alpha: int = 255) -> int:
+    return (rgb[0] << 24) | (rgb[1] << 16) | (rgb[2] << 8) | alpha
+
+
+def rotor_colors(fraction: np.ndarray) -> np.ndarray:
+    """RGBA (uint32) for rotor speed / maximum speed in [0, 1]: grey (stopped) → yellow → red."""
+    f = np.clip(np.nan_to_num(fraction), 0.0, 1.0)
+    grey, yellow, red = np.array([150.0, 150.0, 150.0]), np.array([255.0, 210.0, 0.0]), np.array([230.0, 30.0, 30.0])
+    lo = f[..., None] < 0.5
+    a = np.where(lo, grey, yellow)
+    b = np.where(lo, yellow, red)
+    u = np.where(f < 0.5, f * 2.0, f * 2.0 - 1.0)[..., None]
+    rgb = np.rint(a + (b - a) * u).astype(np.uint32)
+    return (rgb[..., 0] << 24) | (rgb[..., 1] << 16) | (rgb[..., 2] << 8) | np.uint32(230)
+
+
+def _disc_rotation(axis: np.ndarray) -> list[float]:
+    """Quaternion xyzw turning the disc's +z onto the rotor's thrust axis (a disc is symmetric)."""
+    z = np.array([0.0, 0.0, 1.0])
+    a = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    c = float(np.dot(z, a))
+    if c < -1 + 1e-9 or c > 1 - 1e-9:
+        return [0.0, 0.0, 0.0, 1.0]  # along ±z: a flat disc either way
+    v = np.cross(z, a)
+    w = 1.0 + c
+    q = np.array([v[0], v[1], v[2], w])
+    return (q / np.linalg.norm(q)).tolist()
+
+
+class _Throttle:
+    """Log the first failure of a kind, then at 10, 100, 1000, … (as `sitl.rejections`)."""
+
+    def __init__(self) -> None:
+        self.count = 0
+
+    def hit(self, message: str, *args: Any) -> None:
+        self.count += 1
+        if self.count == 1 or len(str(self.count)) > len(str(self.count - 1)):
+            log.warning(message + " [%d× so far]", *args, self.count)
+
+
+class FlightRecorder:
+    """Records `world` (all of its N vehicles) into a Rerun recording.
+
+    `sinks`: a `sitl.viz.Recording`, an `rr.RecordingStream`, sink specs (`"save:out.rrd"`,
+    `["spawn", "save:out.rrd"]`: then the recorder owns the recording and closes it), or None for
+    rerun's global recording. `name`: the entity name of the vehicle (N = 1) or the prefix of
+    `name_i`; default `vehicle_{index + i}`, so the vehicles of several worlds sharing one
+    recording (a fleet) sit side by side. `armed`: optional callable returning whether the vehicle
+    is armed (bool or (N,) bools), polled every step; transitions become events.
+
+    Use as a context manager or call `close()`; `event(text)` adds to the text log.
+    """
+
+    def __init__(
+        self,
+        world: Any,
+        sinks: Any = None,
+        name: str | Sequence[str] | None = None,
+        *,
+        index: int = 0,
+        batch_s: float = 8.0,
+        latency_s: float = 0.25,
+        max_buffer_mb: float = 64.0,
+        trail_s: float = 30.0,
+        trail_point_s: float = 0.1,
+        trail_row_s: float = 0.2,
+        visual_hz: float = 50.0,
+        armed: Callable[[], Any] | None = None,
+        legend_with_vehicle: bool | None = None,
+        attach: bool = True,
+    ) -> None:
+        from sitl.viz.sinks import Recording
+
+        self.world = world
+        self._owned: Recording | None = None
+        if isinstance(sinks, Recording):
+            self.recording: Recording | None = sinks
+        elif isinstance(sinks, rr.RecordingStream):
+            self.recording, streams = None, [sinks]
+        elif sinks is None:
+            rec = rr.get_data_recording()
+            if rec is None:
+                raise ValueError("no Rerun recording: give sinks (e.g. 'save:out.rrd') or call rr.init first")
+            self.recording, streams = None, [rec]
+        else:
+            specs = [sinks] if isinstance(sinks, str) else list(sinks)
+            self._owned = self.recording = Recording(specs)
+        if self.recording is not None:
+            if self.recording.closed:
+                raise ValueError("the recording is closed already")
+            streams = list(self.recording.streams)
+            self.recording.attach(self)
+        self.streams: list[rr.RecordingStream] = streams
+        sim = world.sim
+        vehicle = sim.vehicle
+        self.count = int(world.count)
+        self.rotor_count = int(vehicle.rotor_count)
+        self.channel_count = int(vehicle.channel_count)
+        self.index = int(index)
+        self.names = self._names(name)
+        self._prefix = (self.count > 1) if legend_with_vehicle is None else bool(legend_with_vehicle)
+        self.dt_us = int(sim.dt_us)
+        if not batch_s > 0 or not latency_s > 0:
+            raise ValueError("batch_s and latency_s must be > 0")
+        width = sim.state.array.shape[1] + sim._out.shape[1] + self.channel_count + 24  # floats per vehicle-row
+        rows_fit = int(max_buffer_mb * 2**20 // (8 * width * self.count + 700))  # + the row views
+        self.capacity = max(2, min(math.ceil(batch_s * 1e6 / self.dt_us), rows_fit))
+        self.latency_s = float(latency_s)
+        self._home_alt = float(world.environment.home.altitude_m)
+        self._speed_max = float(vehicle.rotor.speed_max)
+        self._has_battery = vehicle.battery is not None
+        self._visual_us = max(self.dt_us, round(1e6 / visual_hz))
+        self._trail_point_us = max(self.dt_us, round(trail_point_s * 1e6))
+        self._trail_row_us = max(self.dt_us, round(trail_row_s * 1e6))
+        self._trail_len = max(2, round(trail_s * 1e6 / self._trail_point_us))
+        self._armed_fn = armed
+        self._seq = 0  # rows recorded and sent (the `step` timeline)
+        self.batches = 0  # batches sent
+        self.dropped_batches = 0
+        self.dropped_rows = 0
+        self.events_sent = 0
+        self.dropped_events = 0
+        self._fail = _Throttle()
+        self._send_errors = 0  # chunks any stream refused
+        self._last_error = ""
+        self._lock = threading.RLock()  # one batch at a time (step thread, close, event threads)
+        self._flushing = False  # a batch in progress (a log record raised while sending must not re-enter)
+        self._closed = False
+        self._allocate(sim)
+        self._reset_tracking(sim)
+        self._last_t = -1
+        self._deadline = time.monotonic() + self.latency_s
+        self._stepper: int | None = None  # the thread that steps (events there may flush)
+        self._log_static()
+        self._handler: logging.Handler | None = None
+        self.step(world)  # the initial state, at the world's current time
+        self._stepper = None  # the thread that steps next, rather than the one that built the recorder
+        if attach:
+            world.add_observer(self.step)
+
+    # --- set-up -------------------------------------------------------------------------
+    def _names(self, name: str | Sequence[str] | None) -> list[str]:
+        if name is None:
+            return [f"vehicle_{self.index + i}" for i in range(self.count)]
+        if isinstance(name, str):
+            return [name] if self.count == 1 else [f"{name}_{i}" for i in range(self.count)]
+        names = [str(n) for n in name]
+        if len(names) != self.count:
+            raise ValueError(f"give {self.count} names (one per vehicle), got {len(names)}")
+        return names
+
+    def _allocate(self, sim: Any) -> None:
+        cap, n = self.capacity, self.count
+        width = sim.state.array.shape[1]
+        self._t = np.zeros(cap, dtype=np.int64)
+        self._state = np.zeros((cap, n, width))
+        self._out = np.zeros((cap, n, sim._out.shape[1]))
+        self._act = np.zeros((cap, n, self.channel_count))
+        self._landed = np.zeros((cap, n), dtype=bool)
+        self._armed = np.zeros((cap, n), dtype=bool)
+        self._setpoint_buf = np.full((cap, n, 3), np.nan)
+        self._setpoint = np.full((n, 3), np.nan)
+        self._has_setpoint = False
+        # sensors: at most one sample per step each, on their own times
+        self._imu_row = np.zeros(cap, dtype=np.int64)
+        self._accel = np.zeros((cap, n, 3))
+        self._gyro = np.zeros((cap, n, 3))
+        self._baro_row = np.zeros(cap, dtype=np.int64)
+        self._baro = np.zeros((cap, n))
+        self._mag_row = np.zeros(cap, dtype=np.int64)
+        self._mag = np.zeros((cap, n, 3))
+        self._gps_row = np.zeros(cap, dtype=np.int64)
+        self._gps_ned = np.zeros((cap, n, 3))
+        self._gps_alt = np.zeros((cap, n))
+        self._gps_vel = np.zeros((cap, n, 3))
+        self._gps_fix = np.zeros((cap, n, 3))  # latitude °, longitude °, altitude MSL m: as reported
+        self._k = self._ki = self._kb = self._km = self._kg = 0
+        # one view per row, made once: `view[...] = x` costs half of `buffer[k] = x`
+        self._rows = [(self._state[i], self._out[i], self._act[i], self._landed[i]) for i in range(cap)]
+        self._imu_rows = [(self._accel[i], self._gyro[i]) for i in range(cap)]
+
+    def _reset_tracking(self, sim: Any) -> None:
+        """What the next batch compares against (transitions, decimation), from the current state."""
+        self._prev_landed = np.array(sim.state.landed, dtype=bool)
+        self._prev_armed = np.zeros(self.count, dtype=bool) if self._armed_fn is None else self._poll_armed()
+        self._visual_bucket = -1
+        self._trail_bucket = -1
+        self._trail_row_bucket = -1
+        self._trail_pts = np.zeros((self._trail_len, self.count, 3), dtype=np.float32)
+        self._trail_n = 0  # points in the ring (≤ trail_len), newest last
+
+    def _poll_armed(self) -> np.ndarray:
+        try:
+            value = self._armed_fn() if self._armed_fn is not None else False
+            return np.broadcast_to(np.asarray(value, dtype=bool), (self.count,)).copy()
+        except Exception:
+            return np.zeros(self.count, dtype=bool)
+
+    def _send(self, path: str, indexes: list[Any], cols: list[Any]) -> bool:
+        """Send one chunk to every stream (one per kind of sink; the columns are built once).
+        A failure is counted and remembered, never raised: the other entities still go out."""
+        ok = True
+        for stream in self.streams:
+            try:
+                stream.send_columns(path, indexes=indexes, columns=cols, strict=True)
+            except Exception as e:
+                self._send_errors += 1
+                self._last_error = f"{path}: {type(e).__name__}: {e}"
+                ok = False
+        return ok
+
+    def _log(self, path: str, archetype: Any) -> None:
+        for stream in self.streams:
+            stream.log(path, archetype, static=True)
+
+    def _log_static(self) -> None:
+        """Frame, ground, airframe, legends: once, as static data."""
+        try:
+            self._log_static_unsafe()
+        except Exception as e:
+            self._fail.hit("rerun: static data not logged (%s)", e)
+
+    def _log_static_unsafe(self) -> None:
+        log = self._log
+        sim = self.world.sim
+        vehicle = sim.vehicle
+        log("world", rr.ViewCoordinates.FRD)  # NED: x north, y east, z down
+        ground = float(np.asarray(self.world.last_truth.ground_down).reshape(-1)[0])
+        half, spacing = 50.0, 5.0
+        ticks = np.arange(-half, half + spacing / 2, spacing)
+        lines = [[[x, -half, ground], [x, half, ground]] for x in ticks] + [
+            [[-half, y, ground], [half, y, ground]] for y in ticks
+        ]
+        log("world/ground", rr.LineStrips3D(lines, radii=0.01, colors=[0x808080A0]))
+        rotors = vehicle.mixer.rotors
+        positions = np.array([r.position for r in rotors], dtype=float)
+        arm = float(np.max(np.linalg.norm(positions[:, :2], axis=1))) if len(rotors) else 0.25
+        radius = float(vehicle.rotor.radius)
+        for i, v in enumerate(self.names):
+            rgb = PALETTE[(self.index + i) % len(PALETTE)]
+            log(f"world/{v}", rr.TransformAxes3D(axis_length=max(0.2, 1.2 * arm)))
+            log(
+                f"world/{v}/body",
+                rr.Boxes3D(half_sizes=[[0.35 * arm, 0.2 * arm, 0.08 * arm]], colors=[_rgba(rgb)], fill_mode="solid"),
+            )
+            log(
+                f"world/{v}/arms",
+                rr.LineStrips3D([[[0.0, 0.0, 0.0], p] for p in positions.tolist()], radii=0.012, colors=[_rgba(rgb)]),
+            )
+            log(
+                f"world/{v}/rotors",
+                rr.Ellipsoids3D(
+                    centers=positions,
+                    half_sizes=[[radius, radius, 0.004]] * len(rotors),
+                    quaternions=[rr.Quaternion(xyzw=_disc_rotation(r.axis)) for r in rotors],
+                    fill_mode="solid",
+                    labels=[r.name for r in rotors],
+                    show_labels=False,
+                ),
+            )
+            # static style only: static strips/positions would hide the temporal ones
+            log(f"world/trails/{v}", rr.LineStrips3D.from_fields(radii=0.02, colors=[_rgba(rgb, 200)]))
+            log(f"world/setpoints/{v}", rr.Points3D.from_fields(radii=0.06, colors=[_rgba((0, 200, 0))]))
+            p = f"{v} " if self._prefix else ""
+            legends = {
+                "attitude": ["roll °", "pitch °", "yaw °"],
+                "body_rate/truth": ["p °/s", "q °/s", "r °/s"],
+                "body_rate/imu": ["gyro x °/s", "gyro y °/s", "gyro z °/s"],
+                "accel/truth": ["f x m/s²", "f y m/s²", "f z m/s²"],
+                "accel/imu": ["accel x m/s²", "accel y m/s²", "accel z m/s²"],
+                "position/truth": ["north m", "east m", "down m"],
+                "position/gps": ["gps north m", "gps east m", "gps down m"],
+                "velocity/truth": ["v north m/s", "v east m/s", "v down m/s"],
+                "velocity/gps": ["gps v north m/s", "gps v east m/s", "gps v down m/s"],
+                "altitude/truth": ["altitude m"],
+                "altitude/baro": ["baro altitude m"],
+                "altitude/gps": ["gps altitude m"],
+                "altitude/setpoint": ["altitude setpoint m"],
+                "rotor_speed": [f"{r.name} rad/s" for r in rotors],
+                "actuators": [f"ch {c}" for c in range(self.channel_count)],
+                "battery": ["voltage V", "current A"],
+                "mag": ["mag x G", "mag y G", "mag z G"],
+                "gps": ["latitude °", "longitude °", "altitude MSL m"],
+            }
+            for key, names in legends.items():
+                quantity, _, source = key.partition("/")
+                path = f"plots/{quantity}/{v}" + (f"/{source}" if source else "")
+                log(path, rr.SeriesLines(names=[p + n for n in names]))
+
+    # --- logging events -------------------------------------------------------------------
+    def capture_logs(
+        self, logger: str = "sitl", prefix: str | None = None, level: int = logging.INFO
+    ) -> logging.Handler:
+        """Forward records of `logger` (and its children) to this recorder's event log: lockstep
+        stalls and resumptions (`sitl.link`), rejected inputs (`sitl`). With `prefix`, only
+        messages starting with it (a VehicleServer's label) are taken. Removed by `close()`."""
+        handler = EventLogHandler(self, prefix=prefix, level=level)
+        logging.getLogger(logger).addHandler(handler)
+        self._handler = handler
+        self._handler_logger = logger
+        return handler
+
+    def event(self, text: str, level: int | str = "INFO", vehicle: int | None = 0, time_us: int | None = None) -> None:
+        """A line in the event log of `vehicle` (index in this world; None: every vehicle), at
+        `time_us` (default: now). Sent at once, so a live viewer sees it even while the
+        simulator waits (a lockstep stall). Never raises."""
+        try:
+            lvl = level_name(level)
+        except ValueError:
+            lvl = "INFO"
+        t = int(self.world.time_us if time_us is None else time_us)
+        targets = range(self.count) if vehicle is None else [int(vehicle)]
+        if self._k and self._stepper == threading.get_ident():
+            self.flush()  # from the stepping thread (a stall report): the data up to now goes too
+        for i in targets:
+            self._send_events(i, [t], [text], [lvl])
+
+    def _send_events(self, i: int, times: list[int], texts: list[str], levels: list[str]) -> None:
+        if not times or self._closed:
+            return
+        try:
+            t = np.asarray(times, dtype=np.int64)
+            ok = self._send(
+                f"events/{self.names[i]}",
+                [C.IndexColumn.duration_us(TIMELINE, t)],
+                [C.TEXT.column(texts), C.LEVEL.column(levels)],
+            )
+        except Exception as e:
+            ok, self._last_error = False, f"{type(e).__name__}: {e}"
+        if ok:
+            self.events_sent += len(times)
+        else:
+            self.dropped_events += len(times)
+            self._fail.hit("rerun: %d event(s) not (fully) sent (%s)", len(times), self._last_error)
+
+    def set_setpoint(self, position_ned: Any, vehicle: int | None = None) -> None:
+        """The position setpoint (NED m) from now on, for `vehicle` or all (NaN: none)."""
+        value = np.asarray(position_ned, dtype=float)
+        if vehicle is None:
+            self._setpoint[:] = value
+        else:
+            self._setpoint[vehicle] = value
+        self._has_setpoint = True
+
+    # --- the step -------------------------------------------------------------------------
+    def step(self, world: Any) -> None:
+        """The observer (called by `World.step`): record the world's new instant.
+
+        The hot path: a handful of small copies into preallocated rows (through views made once,
+        which is twice as fast as indexing the buffers), nothing allocated, no Rerun call unless
+        a batch is due."""
+        sim = world.sim
+        t = sim.time_us
+        if t <= self._last_t:
+            if self._closed:
+                return
+            self._restart(world)
+        k = self._k
+        if k >= self.capacity:  # the batch could not be emptied (a concurrent close): drop the row
+            self.dropped_rows += 1
+            return
+        self._last_t = t
+        self._t[k] = t
+        state = sim.state
+        row_state, row_out, row_act, row_landed = self._rows[k]
+        row_state[...] = state.array
+        row_out[...] = sim._out
+        row_act[...] = sim._actuators
+        row_landed[...] = state.landed
+        if self._armed_fn is not None:
+            self._armed[k] = self._poll_armed()
+        if self._has_setpoint:
+            self._setpoint_buf[k] = self._setpoint
+        r = world.readings
+        if r.imu and (s := r.imu[0]) is not None:
+            j = self._ki
+            self._imu_row[j] = k  # samples come due at the step's time
+            accel, gyro = self._imu_rows[j]
+            accel[...] = s.accel
+            gyro[...] = s.gyro
+            self._ki = j + 1
+        if r.baro and (s := r.baro[0]) is not None:
+            j = self._kb
+            self._baro_row[j] = k  # samples come due at the step's time
+            self._baro[j] = s.pressure_altitude_m
+            self._kb = j + 1
+        if r.mag and (s := r.mag[0]) is not None:
+            j = self._km
+            self._mag_row[j] = k  # samples come due at the step's time
+            self._mag[j] = s.field
+            self._km = j + 1
+        if (s := r.gps) is not None:
+            j = self._kg
+            self._gps_row[j] = k  # samples come due at the step's time
+            self._gps_ned[j] = s.position_ned
+            self._gps_alt[j] = s.alt_msl_m
+            self._gps_vel[j] = s.velocity_ned
+            fix = self._gps_fix[j]
+            fix[:, 0] = s.lat_deg
+            fix[:, 1] = s.lon_deg
+            fix[:, 2] = s.alt_msl_m
+            self._kg = j + 1
+        self._k = k = k + 1
+        if k == self.capacity or (not k & 7 and time.monotonic() >= self._deadline):
+            if self._stepper is None:
+                self._stepper = threading.get_ident()
+            self.flush()
+
+    def _restart(self, world: Any) -> None:
+        """Sim time went back (the vehicle was reset): close the old run's batch, note it."""
+        self.flush()
+        self._reset_tracking(world.sim)
+        t = int(world.sim.time_us)
+        for i in range(self.count):
+            self._send_events(i, [t], [f"vehicle reset: sim time restarts at {t} µs"], ["WARN"])
+        self._last_t = -1
+
+    # --- batches --------------------------------------------------------------------------
+    def flush(self) -> None:
+        """Send what is buffered (one chunk per entity) and empty the buffers. Never raises."""
+        with self._lock:
+            n = self._k
+            self._deadline = time.monotonic() + self.latency_s
+            if n == 0 or self._flushing:
+                return
+            self._flushing = True
+            errors = self._send_errors
+            try:
+                self._send_batch(n)
+            except Exception as e:  # a bug of ours rather than the SDK's: still never into the step
+                self._send_errors += 1
+                self._last_error = f"{type(e).__name__}: {e}"
+            try:
+                if self._send_errors == errors:
+                    self.batches += 1
+                else:
+                    self.dropped_batches += 1
+                    self.dropped_rows += n
+                    self._fail.hit("rerun: a batch of %d steps was not (fully) sent (%s)", n, self._last_error)
+            finally:
+                self._seq += n
+                self._k = self._ki = self._kb = self._km = self._kg = 0
+                self._flushing = False
+
+    def _times(self, t: np.ndarray, seq: np.ndarray) -> list[Any]:
+        return [C.IndexColumn.duration_us(TIMELINE, t), C.IndexColumn.sequence(SEQUENCE, seq)]
+
+    def _ticks(self, t: np.ndarray, period_us: int, last: int) -> tuple[np.ndarray, int]:
+        """Rows where t enters a new period bucket (decimation without drift); the last bucket."""
+        bucket = t // period_us
+        prev = np.concatenate(([last], bucket[:-1]))
+        return np.flatnonzero(bucket != prev), int(bucket[-1])
+
+    def _send_batch(self, n: int) -> None:
+        send = self._send
+        t = self._t[:n]
+        seq = np.arange(self._seq, self._seq + n, dtype=np.int64)
+        times = self._times(t, seq)
+        S = self._state[:n]
+        R, ch = self.rotor_count, self.channel_count
+        vis, self._visual_bucket = self._ticks(t, self._visual_us, self._visual_bucket)
+        vis_times = self._times(t[vis], seq[vis]) if len(vis) else None
+        trail_pts, self._trail_bucket = self._ticks(t, self._trail_point_us, self._trail_bucket)
+        trail_rows, self._trail_row_bucket = self._ticks(t, self._trail_row_us, self._trail_row_bucket)
+        deg = 180.0 / math.pi
+        events: list[tuple[int, list[int], list[str], list[str]]] = []
+        for i, v in enumerate(self.names):
+            pos = S[:, i, L.POSITION : L.POSITION + 3]
+            q = S[:, i, L.ATTITUDE : L.ATTITUDE + 4]
+            send(
+                f"world/{v}", times, [C.TRANSLATION.column(pos), C.QUATERNION.column(q[:, [1, 2, 3, 0]])]
+            )  # wxyz → xyzw
+            send(f"plots/attitude/{v}", times, [C.SCALARS.column(quaternion_to_euler(q) * deg, 3)])
+            send(
+                f"plots/body_rate/{v}/truth",
+                times,
+                [C.SCALARS.column(S[:, i, L.BODY_RATE : L.BODY_RATE + 3] * deg, 3)],
+            )
+            send(f"plots/position/{v}/truth", times, [C.SCALARS.column(pos, 3)])
+            send(f"plots/velocity/{v}/truth", times, [C.SCALARS.column(S[:, i, L.VELOCITY : L.VELOCITY + 3], 3)])
+            send(f"plots/altitude/{v}/truth", times, [C.SCALARS.column(-pos[:, 2], 1)])
+            omega = S[:, i, L.ROTOR_SPEED : L.ROTOR_SPEED + R]
+            send(f"plots/rotor_speed/{v}", times, [C.SCALARS.column(omega, R)])
+            send(f"plots/actuators/{v}", times, [C.SCALARS.column(self._act[:n, i], ch)])
+            send(f"plots/accel/{v}/truth", times, [C.SCALARS.column(self._out[:n, i, 0:3], 3)])
+            if self._has_battery:
+                send(f"plots/battery/{v}", times, [C.SCALARS.column(self._out[:n, i, 3:5], 2)])
+            if vis_times is not None:
+                send(
+                    f"world/{v}/rotors",
+                    vis_times,
+                    [C.ELLIPSOID_COLORS.column(rotor_colors(omega[vis] / self._speed_max), R)],
+                )
+            if self._has_setpoint:
+                sp = self._setpoint_buf[:n, i]
+                rows = np.flatnonzero(np.isfinite(sp).all(axis=1))
+                if len(rows):
+                    send(
+                        f"plots/altitude/{v}/setpoint",
+                        self._times(t[rows], seq[rows]),
+                        [C.SCALARS.column(-sp[rows, 2], 1)],
+                    )
+                    rows_v = np.intersect1d(rows, vis)
+                    if len(rows_v):
+                        send(
+                            f"world/setpoints/{v}",
+                            self._times(t[rows_v], seq[rows_v]),
+                            [C.POINTS.column(sp[rows_v])],
+                        )
+            ev = self._transitions(i, t, n)
+            if ev[0]:
+                events.append((i, *ev))
+        self._send_trail(t, seq, S, trail_pts, trail_rows)
+        self._send_sensors(t, seq)
+        for i, et, texts, levels in events:
+            self._send_events(i, et, texts, levels)
+
+    def _transitions(self, i: int, t: np.ndarray, n: int) -> tuple[list[int], list[str], list[str]]:
+        times: list[int] = []
+        texts: list[str] = []
+        levels: list[str] = []
+        series = [(self._landed, self._prev_landed, ("landed", "took off"))]
+        if self._armed_fn is not None:
+            series.append((self._armed, self._prev_armed, ("armed", "disarmed")))
+        for buf, prev, (on, off) in series:
+            x = buf[:n, i]
+            before = np.concatenate(([prev[i]], x[:-1]))
+            for j in np.flatnonzero(x != before):
+                times.append(int(t[j]))
+                texts.append(on if x[j] else off)
+                levels.append("INFO")
+            prev[i] = x[-1]
+        if len(series) > 1 and times:
+            order = np.argsort(times, kind="stable")
+            times = [times[j] for j in order]
+            texts = [texts[j] for j in order]
+            levels = [levels[j] for j in order]
+        return times, texts, levels
+
+    def _send_trail(self, t: np.ndarray, seq: np.ndarray, S: np.ndarray, pts: np.ndarray, rows: np.ndarray) -> None:
+        """Trail rows: the ring of past points (every `trail_point_s`) up to each row, then the
+        row's own position."""
+        L_ = self._trail_len
+        old = self._trail_pts[L_ - self._trail_n :] if self._trail_n else self._trail_pts[:0]
+        new = S[pts][:, :, L.POSITION : L.POSITION + 3].astype(np.float32)
+        allpts = np.concatenate([old, new]) if len(new) else old
+        n_old = len(old)
+        if len(rows):
+            strips: list[list[np.ndarray]] = [[] for _ in self.names]
+            for j in rows:
+                upto = n_old + int(np.searchsorted(pts, j, side="right"))
+                lo = max(0, upto - L_)
+                for i in range(self.count):
+                    here = S[j, i, L.POSITION : L.POSITION + 3].astype(np.float32)[None, :]
+                    strips[i].append(np.concatenate([allpts[lo:upto, i], here]))
+            times = self._times(t[rows], seq[rows])
+            for i, v in enumerate(self.names):
+                self._send(f"world/trails/{v}", times, [C.STRIPS.strips(strips[i])])
+        keep = allpts[-L_:]
+        self._trail_n = len(keep)
+        if len(keep):
+            self._trail_pts[L_ - len(keep) :] = keep
+
+    def _send_sensors(self, t: np.ndarray, seq: np.ndarray) -> None:
+        send = self._send
+        deg = 180.0 / math.pi
+        ki, kb, km, kg = self._ki, self._kb, self._km, self._kg
+        imu_times = self._times(t[self._imu_row[:ki]], seq[self._imu_row[:ki]]) if ki else None
+        baro_times = self._times(t[self._baro_row[:kb]], seq[self._baro_row[:kb]]) if kb else None
+        mag_times = self._times(t[self._mag_row[:km]], seq[self._mag_row[:km]]) if km else None
+        gps_times = self._times(t[self._gps_row[:kg]], seq[self._gps_row[:kg]]) if kg else None
+        for i, v in enumerate(self.names):
+            if imu_times:
+                send(f"plots/accel/{v}/imu", imu_times, [C.SCALARS.column(self._accel[:ki, i], 3)])
+                send(f"plots/body_rate/{v}/imu", imu_times, [C.SCALARS.column(self._gyro[:ki, i] * deg, 3)])
+            if baro_times:
+                send(f"plots/altitude/{v}/baro", baro_times, [C.SCALARS.column(self._baro[:kb, i] - self._home_alt, 1)])
+            if mag_times:
+                send(f"plots/mag/{v}", mag_times, [C.SCALARS.column(self._mag[:km, i], 3)])
+            if gps_times:
+                send(f"plots/position/{v}/gps", gps_times, [C.SCALARS.column(self._gps_ned[:kg, i], 3)])
+                send(
+                    f"plots/altitude/{v}/gps", gps_times, [C.SCALARS.column(self._gps_alt[:kg, i] - self._home_alt, 1)]
+                )
+                send(f"plots/velocity/{v}/gps", gps_times, [C.SCALARS.column(self._gps_vel[:kg, i], 3)])
+                send(f"plots/gps/{v}", gps_times, [C.SCALARS.column(self._gps_fix[:kg, i], 3)])
+
+    @property
+    def steps(self) -> int:
+        """Steps recorded so far (sent or still buffered)."""
+        return self._seq + self._k
+
+    # --- the end ---------------------------------------------------------------------------
+    def close(self) -> None:
+        """Detach from the world, send what is left, and close the recording if this recorder
+        opened it. Idempotent; never raises."""
+        if self._closed:
+            return
+        with contextlib.suppress(Exception):
+            self.world.remove_observer(self.step)
+        if self._handler is not None:
+            logging.getLogger(self._handler_logger).removeHandler(self._handler)
+            self._handler = None
+        self.flush()
+        self._closed = True
+        self._last_t = 1 << 62  # a straggling step() call returns at once
+        if self._owned is not None:
+            self._owned.close()
+
+    def __enter__(self) -> FlightRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return (
+            f"FlightRecorder({', '.join(self.names)}: {self.steps} steps, {self.batches} batches, "
+            f"{self.dropped_batches} dropped)"
+        )
+
+
+class EventLogHandler(logging.Handler):
+    """Forwards log records to a recorder's event log (e.g. the link's stall warnings)."""
+
+    def __init__(self, recorder: FlightRecorder, prefix: str | None = None, level: int = logging.INFO) -> None:
+        super().__init__(level)
+        self.recorder = recorder
+        self.prefix = prefix
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.name == "sitl.viz" or record.name.startswith("sitl.viz."):
+            return  # the recorder's own complaints would feed back into it
+        try:
+            message = record.getMessage()
+            if self.prefix is not None and not message.startswith(self.prefix):
+                return
+            self.recorder.event(message, record.levelno)
+        except Exception:
+            self.handleError(record)
+
+
+def record_fleet(fleet: Any, recording: Any) -> list[FlightRecorder]:
+    """A recorder per vehicle of a `sitl.link.fleet.Fleet` (entities `vehicle_i`, side by side in
+    one recording): the link's log lines about each vehicle (lockstep stalls and resumptions,
+    peers connecting, rejected input) and its arming go to that vehicle's event log. Call before
+    `fleet.start()`; close the recorders after `fleet.stop()`."""
+    recorders: list[FlightRecorder] = []
+    several = len(fleet.worlds) > 1
+    try:
+        for i, (world, server) in enumerate(zip(fleet.worlds, fleet.servers, strict=True)):
+            # VehicleServer keeps its armed flag private: read here, never written, once per step
+            recorder = FlightRecorder(
+                world, recording, index=i, armed=lambda s=server: s._armed, legend_with_vehicle=several
+            )
+            recorder.capture_logs("sitl", prefix=server.label)
+            recorder.event(f"{server.label} on {fleet.endpoints[i].address}")
+            recorders.append(recorder)
+    except BaseException:
+        for recorder in recorders:
+            recorder.close()
+        raise
+    return recorders
