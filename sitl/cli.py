@@ -477,6 +477,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("rerun_args", nargs=argparse.REMAINDER, help="passed on to `rerun` (e.g. --web-viewer)")
     p.set_defaults(func=view)
 
+    from sitl.viz.importers import add_import_arguments, run_import
+
+    p = sub.add_parser("import-log", help="convert a PX4 ULog or a MAVLink .tlog into a Rerun recording")
+    add_import_arguments(p)
+    p.set_defaults(func=run_import)
+
     vehicle = sub.add_parser("vehicle", help="inspect vehicle definitions").add_subparsers(dest="action")
     p = vehicle.add_parser("list", help="shipped vehicles")
     p.set_defaults(func=vehicle_list)

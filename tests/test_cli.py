@@ -124,3 +124,14 @@ def test_wheel_ships_the_data_and_finds_it_by_name(tmp_path: Path) -> None:
     result = sitl("vehicle", "show", "crazyflie", cwd=elsewhere, exe=str(env_dir / "bin" / "sitl"))
     assert result.returncode == 0, result.stderr
     assert "crazyflie" in result.stdout
+
+
+def test_import_log_through_the_cli(tmp_path: Path) -> None:
+    from logfiles import write_tlog
+
+    write_tlog(tmp_path / "flight.tlog")
+    result = sitl("import-log", str(tmp_path / "flight.tlog"), "-o", str(tmp_path / "flight.rrd"), "--no-progress")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "flight.rrd").stat().st_size > 1000
+    bad = sitl("import-log", str(tmp_path / "missing.ulg"))
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
