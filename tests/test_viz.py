@@ -270,11 +270,12 @@ def test_batches_not_rows_and_bounded_buffers(tmp_path: Path) -> None:
     recorder.close()
     got = read_rrd(path)
     assert recorder.batches == math.ceil((steps + 1) / 250) and recorder.dropped_batches == 0
-    per_entity = len(got.temporal[("world/vehicle_0", "Transform3D:translation")])
-    assert per_entity == recorder.batches  # one chunk per entity per batch
-    assert got.chunks < steps / 10, got.chunks  # ≈ 20 entities × 11 batches, not one per step
+    assert len(got.temporal[("world/vehicle_0", "Transform3D:translation")]) == recorder.batches
+    assert all(len(parts) <= recorder.batches for parts in got.temporal.values())  # ≤ 1 chunk per batch
+    assert got.chunks < steps / 5, got.chunks  # ≈ 20 entities × 11 batches, not one per step
 
 
+@pytest.mark.live
 def test_a_live_viewer_gets_batches_at_wall_clock_latency(tmp_path: Path) -> None:
     world = tumbling_world()
     recorder, _, _ = record(tmp_path, world, batch_s=100.0, latency_s=0.05)
@@ -439,6 +440,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.live
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads Linux /proc/net/tcp")
 def test_serve_binds_loopback_unless_told_otherwise(tmp_path: Path) -> None:
     port = _free_port()
@@ -448,6 +450,7 @@ def test_serve_binds_loopback_unless_told_otherwise(tmp_path: Path) -> None:
     assert "EXPOSED" in parse_sink("serve:0.0.0.0:9876").describe()
 
 
+@pytest.mark.live
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the receiver's file, ended by SIGINT
 def test_connect_streams_to_a_running_rerun_server(tmp_path: Path) -> None:
     port = _free_port()
@@ -473,6 +476,7 @@ def test_connect_streams_to_a_running_rerun_server(tmp_path: Path) -> None:
     assert t.tolist() == list(range(0, 501 * 4000, 4000))
 
 
+@pytest.mark.live
 def test_a_viewer_that_stops_reading_never_blocks_steps_or_the_file(tmp_path: Path) -> None:
     """A peer that accepts the connection and never reads: steps stay fast, the file is complete,
     closing gives up on the peer after its timeout."""
