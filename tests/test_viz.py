@@ -275,8 +275,8 @@ def test_batches_not_rows_and_bounded_buffers(tmp_path: Path) -> None:
     assert got.chunks < steps / 5, got.chunks  # ≈ 20 entities × 11 batches, not one per step
 
 
-@pytest.mark.live
-def test_a_live_viewer_gets_batches_at_wall_clock_latency(tmp_path: Path) -> None:
+def test_batches_also_leave_at_wall_clock_latency(tmp_path: Path) -> None:
+    """What keeps a live viewer current at real-time speed (a file here: no network needed)."""
     world = tumbling_world()
     recorder, _, _ = record(tmp_path, world, batch_s=100.0, latency_s=0.05)
     hover = world.vehicle.hover_commands()
@@ -503,6 +503,36 @@ def test_a_viewer_that_stops_reading_never_blocks_steps_or_the_file(tmp_path: Pa
     t, _ = read_rrd(path).series("world/vehicle_0", "Transform3D:translation")
     assert len(t) == 2501
     verify(path)
+
+
+def test_a_live_sink_that_does_not_answer_at_set_up_is_left_behind(tmp_path: Path, monkeypatch, capsys) -> None:
+    """rerun-sdk 0.41's set_sinks can block for good on a peer that accepted the connection but
+    does not answer: the recording goes on with its file and says so."""
+    import sitl.viz.sinks as sinks
+
+    original = rr.RecordingStream.set_sinks
+
+    def hanging(self, *targets, **kw):
+        if any(isinstance(t, rr.GrpcSink) for t in targets):
+            time.sleep(3.0)
+        return original(self, *targets, **kw)
+
+    monkeypatch.setattr(rr.RecordingStream, "set_sinks", hanging)
+    monkeypatch.setattr(sinks, "STUCK", [])
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(1)
+    path = tmp_path / "file_only.rrd"
+    world = tumbling_world()
+    start = time.monotonic()
+    with Recording([f"connect:127.0.0.1:{listener.getsockname()[1]}", f"save:{path}"], close_timeout_s=0.5) as rec:
+        assert time.monotonic() - start < 2.5 and len(rec.streams) == 1 and len(sinks.STUCK) == 1
+        with FlightRecorder(world, rec):
+            fly_tumbling(world, 100)
+    assert "no answer within 0.5 s; recording without it" in capsys.readouterr().err
+    t, _ = read_rrd(path).series("world/vehicle_0", "Transform3D:translation")
+    assert len(t) == 101
+    listener.close()
 
 
 # --- a fleet over the PX4 link ----------------------------------------------------------------------

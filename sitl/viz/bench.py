@@ -6,9 +6,9 @@ One iris hovering high above the ground with the full default sensor suite (IMU 
 mag, GPS), stepped as fast as possible: the bare `World.step` (the cheapest step there is, so
 the worst case for the recorder's share), and the step of a vehicle served over the lockstep
 link to a harness (`VehicleServer`: physics, sensors, MAVLink encode and decode, in process, no
-socket; what `sitl run --harness` does per step). Every case is its own World, alive at the same time; the
-cases take turns in blocks of one recorder batch (so each block pays exactly one batch), in an
-order that rotates, so that the drifts of a shared machine hit every case alike. The table gives
+socket; what `sitl run --harness` does per step). The cases take turns in blocks of one
+recorder batch (so each block pays exactly one batch), in an order that rotates, so that the
+drifts of a shared machine hit every case alike (see `measure`). The table gives
 the median wall time per step over the blocks, the overhead against "off" (total over all
 blocks), and the main thread's CPU time per step (the SDK encodes and writes on threads of its
 own). Printed, never asserted: wall time on a shared machine is not a test.
@@ -48,10 +48,9 @@ def _world() -> Any:
     return world
 
 
-def _stepper(case: Case) -> Callable[[], None]:
-    world = case.world
+def _stepper(world: Any, kind: str) -> Callable[[], None]:
     hover = world.vehicle.hover_commands()
-    if case.kind == "world":
+    if kind == "world":
         step = world.step
         return lambda: step(actuators=hover)
     # as tools/bench_link.py's "own cost": one harness reply decoded and one lockstep step sent
@@ -80,7 +79,13 @@ def _stepper(case: Case) -> Callable[[], None]:
 
 
 def measure(blocks: int = 24, batch_s: float = 8.0, cases: list[Case] | None = None) -> tuple[list[Case], int]:
-    """Step every case for `blocks` blocks of one batch each (taking turns); per-step figures."""
+    """Step every case for `blocks` blocks of one batch each (taking turns); per-step figures.
+
+    The cases of one kind share one World (and one link server): a recorder is attached to it
+    for its own blocks only, so "off" and "on" differ by the recorder alone, not by where two
+    worlds happen to sit in memory (which moves a step by ± 10 % here). The recorders flush on
+    a full batch only (`latency_s` off): a case waits while the others run, and a wall-clock
+    batch then would be an artefact of taking turns; unpaced runs flush that way anyway."""
     from sitl.viz.recorder import FlightRecorder
     from sitl.viz.sinks import Recording
 
@@ -93,26 +98,27 @@ def measure(blocks: int = 24, batch_s: float = 8.0, cases: list[Case] | None = N
     ]
     with tempfile.TemporaryDirectory() as tmp:
         steps = round(batch_s * 1e6 / STEP_US)
+        shared: dict[str, tuple[Any, Callable[[], None]]] = {}
         try:
             for case in cases:
-                case.world = _world()
+                if case.kind not in shared:
+                    world = _world()
+                    shared[case.kind] = (world, _stepper(world, case.kind))
+                case.world, case.step = shared[case.kind]
                 if case.sinks is not None:
                     case.recording = Recording([s.format(dir=tmp) for s in case.sinks])
-                    case.recorder = FlightRecorder(case.world, case.recording, batch_s=batch_s)
+                    case.recorder = FlightRecorder(
+                        case.world, case.recording, batch_s=batch_s, latency_s=1e9, attach=False
+                    )
                     steps = case.recorder.capacity
-            for case in cases:
-                case.step = _stepper(case)
-                for _ in range(steps + 10):  # warm-up: first calls, first batch
-                    case.step()
+            for case in cases:  # warm-up: first calls, a first batch
+                _block(case, steps + 10)
             for b in range(blocks):
                 for c in range(len(cases)):
                     case = cases[(b + c) % len(cases)]
-                    step = case.step
-                    wall0, thread0 = time.perf_counter(), time.thread_time()
-                    for _ in range(steps):
-                        step()
-                    case.wall_us.append((time.perf_counter() - wall0) / steps * 1e6)
-                    case.thread_us.append((time.thread_time() - thread0) / steps * 1e6)
+                    wall, thread = _block(case, steps)
+                    case.wall_us.append(wall / steps * 1e6)
+                    case.thread_us.append(thread / steps * 1e6)
         finally:
             for case in cases:
                 if case.recorder is not None:
@@ -120,6 +126,22 @@ def measure(blocks: int = 24, batch_s: float = 8.0, cases: list[Case] | None = N
                 if case.recording is not None:
                     case.recording.close()
     return cases, steps
+
+
+def _block(case: Case, steps: int) -> tuple[float, float]:
+    """`steps` steps of the case (its recorder attached meanwhile): wall and thread seconds."""
+    assert case.step is not None
+    step = case.step
+    if case.recorder is not None:
+        case.world.add_observer(case.recorder.step)
+    try:
+        wall0, thread0 = time.perf_counter(), time.thread_time()
+        for _ in range(steps):
+            step()
+        return time.perf_counter() - wall0, time.thread_time() - thread0
+    finally:
+        if case.recorder is not None:
+            case.world.remove_observer(case.recorder.step)
 
 
 def table(cases: list[Case]) -> str:

@@ -2,14 +2,16 @@
 
 `FlightRecorder(world, sinks)` attaches itself as an observer of the world. Every step it copies
 the state row, the kernel outputs, the held actuator commands and whatever sensor samples came
-due into preallocated numpy buffers (≈ 1 µs: a few small array copies, nothing allocated). A
-batch is sent with `rr.send_columns`, one chunk per entity, when the buffers hold `batch_s` of
-sim time, when `latency_s` of wall time has passed since the last batch (so a live viewer stays
-current at real-time speed), on `flush()` and on `close()`. The buffers are reused: memory is
-bounded by `batch_s` whatever the flight's length. The live sinks are the SDK's own
-asynchronous gRPC client and server, so a slow or absent viewer costs the step nothing but the
-batch encoding; a batch that fails is counted, logged once per power of ten, and dropped — the
-recorder never raises into the step.
+due into preallocated numpy buffers (a few small array copies through views made once, nothing
+allocated: ≈ 1.2 µs alone, ≈ 2–3 µs inside a running simulation). A batch is sent with
+`rr.send_columns`, one chunk per entity (≈ 20 per vehicle), when the buffers hold `batch_s` of
+sim time (default 8 s: 2000 steps, ≈ 2–3 ms to send), when `latency_s` of wall time has passed
+since the last batch (so a live viewer stays current at real-time speed), on `flush()` and on
+`close()`. The buffers are reused: memory is bounded by `batch_s` (and `max_buffer_mb`) whatever
+the flight's length. The live sinks are the SDK's own asynchronous gRPC client and server, so a
+slow or absent viewer costs the step nothing but the batch encoding; a batch that fails is
+counted, logged once per power of ten, and dropped — the recorder never raises into the step.
+`python tools/bench_viz.py` measures the cost per step.
 
 What is logged (vehicle `v`, e.g. `vehicle_0`; angles in degrees, everything else SI):
 
@@ -713,21 +715,27 @@ class FlightRecorder:
 
 
 class EventLogHandler(logging.Handler):
-    """Forwards log records to a recorder's event log (e.g. the link's stall warnings)."""
+    """Forwards log records to a recorder's event log (e.g. the link's stall warnings).
+
+    Records are chosen in `filter`, before `logging` takes the handler's lock: the recorder's
+    own complaints (`sitl.viz`, logged while it holds its batch lock) never reach it, so a
+    thread reporting a stall and a thread closing the recorder cannot wait on each other."""
 
     def __init__(self, recorder: FlightRecorder, prefix: str | None = None, level: int = logging.INFO) -> None:
         super().__init__(level)
         self.recorder = recorder
         self.prefix = prefix
 
-    def emit(self, record: logging.LogRecord) -> None:
+    def filter(self, record: logging.LogRecord) -> bool:
         if record.name == "sitl.viz" or record.name.startswith("sitl.viz."):
-            return  # the recorder's own complaints would feed back into it
+            return False
+        if self.prefix is not None and not record.getMessage().startswith(self.prefix):
+            return False
+        return bool(super().filter(record))
+
+    def emit(self, record: logging.LogRecord) -> None:
         try:
-            message = record.getMessage()
-            if self.prefix is not None and not message.startswith(self.prefix):
-                return
-            self.recorder.event(message, record.levelno)
+            self.recorder.event(record.getMessage(), record.levelno)
         except Exception:
             self.handleError(record)
 

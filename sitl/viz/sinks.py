@@ -8,7 +8,8 @@
                             `rerun --connect rerun+http://HOST:PORT/proxy`; it keeps up to 1 GiB
                             for late viewers and ends with the run
     connect[:URL]           stream to a running viewer or server (default
-                            rerun+http://127.0.0.1:9876/proxy; HOST:PORT or PORT also work)
+                            rerun+http://127.0.0.1:9876/proxy; HOST:PORT or PORT also work);
+                            nothing listening there is an error
     save:PATH.rrd           write a recording file (`sitl view PATH.rrd` opens it)
     PATH.rrd                short for save:PATH.rrd
 
@@ -37,6 +38,7 @@ import sys
 import tempfile
 import threading
 import time
+import urllib.parse
 import uuid
 import weakref
 from collections.abc import Iterable
@@ -71,6 +73,10 @@ class SinkSpec:
         if self.kind == "spawn":
             return f"streaming to a local viewer (rerun+http://{LOCALHOST}:{self.port}/proxy)"
         scope = "this machine only" if self.host in (LOCALHOST, "localhost", "::1") else "EXPOSED to the network"
+        if self.port == 0:
+            return (
+                f"serving on {self.host}, a free port ({scope}; rerun-sdk does not say which: give a port to connect)"
+            )
         host = LOCALHOST if self.host in ("0.0.0.0", "::") else self.host
         return f"serving on {self.host}:{self.port} ({scope}); open it with `rerun --connect rerun+http://{host}:{self.port}/proxy`"
 
@@ -214,7 +220,7 @@ class Recording:
         recording_id: str | None = None,
         name: str | None = None,
         blueprint: Any = True,
-        close_timeout_s: float = 5.0,
+        close_timeout_s: float = 5.0,  # for the live sinks: at set-up and at the end
     ) -> None:
         self.specs = [s if isinstance(s, SinkSpec) else parse_sink(s) for s in sinks]
         if not self.specs:
@@ -240,18 +246,63 @@ class Recording:
         live = [self._open(spec) for spec in self.specs if spec.kind != "save"]
         self.streams: list[rr.RecordingStream] = []
         self._live: rr.RecordingStream | None = None
-        for group in (files, live):
-            if group:
-                stream = rr.RecordingStream(application_id, recording_id=self.recording_id)
-                stream.set_sinks(*group, default_blueprint=blueprint or None)
-                if name:
-                    stream.send_recording_name(name)
-                self.streams.append(stream)
-                if group is live:
-                    self._live = stream
+        if files:
+            stream = rr.RecordingStream(application_id, recording_id=self.recording_id)
+            stream.set_sinks(*files, default_blueprint=blueprint or None)
+            if name:
+                stream.send_recording_name(name)
+            self.streams.append(stream)
+        if live:
+            self._live = self._open_live(application_id, live, blueprint, name)
+            if self._live is not None:
+                self.streams.append(self._live)
+        if not self.streams:
+            raise ConfigError(
+                "--rerun",
+                "",
+                "a live sink that answers",
+                " ".join(self.describe_live()),
+                detail=f"no answer within {self.close_timeout_s:g} s",
+            )
         self.stream = self.streams[0]
         self._recorders: weakref.WeakSet[Any] = weakref.WeakSet()  # flushed and closed first on close()
         atexit.register(self.close)
+
+    def _open_live(self, application_id: str, sinks: list[Any], blueprint: Any, name: str | None) -> Any:
+        """The live stream, set up on a helper thread: measured with rerun-sdk 0.41, `set_sinks`
+        with a `default_blueprint` can block for good on a peer that accepted the connection but
+        does not answer (a hung viewer). The blueprint goes separately (`send_blueprint`, as the
+        default), and a set-up that takes longer than `close_timeout_s` is abandoned: the run
+        goes on with its files, and says so."""
+        stream = rr.RecordingStream(application_id, recording_id=self.recording_id)
+        failure: list[BaseException] = []
+
+        def set_up() -> None:
+            try:
+                stream.set_sinks(*sinks)
+                if blueprint:
+                    stream.send_blueprint(blueprint, make_active=False, make_default=True)
+                if name:
+                    stream.send_recording_name(name)
+            except BaseException as e:  # reported by the caller
+                failure.append(e)
+
+        worker = threading.Thread(target=set_up, name="rerun live set-up", daemon=True)
+        worker.start()
+        worker.join(self.close_timeout_s)
+        if failure:
+            raise ConfigError(
+                "--rerun", "", "a live sink that opens", " ".join(self.describe_live()), detail=str(failure[0])
+            )
+        if worker.is_alive():
+            STUCK.append(stream)
+            print(
+                f"sitl: rerun: {', '.join(self.describe_live())}: no answer within {self.close_timeout_s:g} s; "
+                "recording without it",
+                file=sys.stderr,
+            )
+            return None
+        return stream
 
     def attach(self, recorder: Any) -> None:
         """A recorder writing here (FlightRecorder does this itself): `close()` closes it first,
@@ -271,6 +322,16 @@ class Recording:
                 ) from None
         if spec.kind == "spawn":
             return rr.GrpcSink(spawn_viewer(spec.port))
+        address = urllib.parse.urlsplit(spec.url.replace("rerun+", "", 1).replace("rerun://", "http://", 1))
+        host, port = address.hostname or LOCALHOST, address.port or (443 if address.scheme == "https" else 80)
+        if not _listening(host, port, timeout=2.0):  # the SDK would retry for 5 s, then drop everything
+            raise ConfigError(
+                "--rerun",
+                "",
+                "a running Rerun viewer or server (start one: `rerun`, or use spawn)",
+                f"connect:{spec.url}",
+                detail=f"nothing listens on {host}:{port}",
+            )
         return rr.GrpcSink(spec.url)
 
     def describe(self) -> list[str]:
