@@ -1,0 +1,1 @@
+"""The built-in flight stack: estimator, cascaded controller, modes, for the standalone vehicle."""
