@@ -282,13 +282,21 @@ def serve(args: argparse.Namespace) -> int:
 
 def run(args: argparse.Namespace) -> int:
     if args.autopilot == "px4" or args.harness is not None:
+        if args.standalone or args.demo:
+            raise ConfigError("--autopilot/--harness", "", "not with --standalone or --demo", "both given")
         return serve(args)
+    if not args.demo:
+        from sitl.cli_standalone import run_standalone
+
+        return run_standalone(args)
     from sitl.world import World
 
     speed = _speed(args.speed)
     from sitl.env import EnvironmentConfig
 
     world = World(args.vehicle, seed=args.seed, environment=EnvironmentConfig(home=_home(args.home)))
+    if args.duration is None:
+        args.duration = 20.0
     recording, recorders = _demo_recording(args, world)
     try:
         return _demo(args, world, speed, recorders)
@@ -434,10 +442,50 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sitl", description="mavsitl: a MAVLink multicopter SITL emulator")
     sub = parser.add_subparsers(dest="command")
 
-    p = sub.add_parser("run", help="run a vehicle (today: the built-in demonstration flight)")
+    p = sub.add_parser(
+        "run",
+        help="run a vehicle: standalone for ground stations (default), for PX4 SITL, a harness, or the demo",
+        description="With no arguments: a standalone iris that ground stations fly (QGroundControl on UDP "
+        "14550, MAVSDK apps on 14540), at real time, until Ctrl-C.",
+    )
     p.add_argument("--vehicle", default="iris", help="shipped name or path to a vehicle TOML (default iris)")
-    p.add_argument("--duration", type=float, default=20.0, help="sim seconds (default 20)")
-    p.add_argument("--altitude", type=float, default=5.0, help="hold altitude, m (default 5)")
+    p.add_argument(
+        "--standalone",
+        action="store_true",
+        help="the emulator is the MAVLink vehicle, flown by its built-in flight stack (the default)",
+    )
+    p.add_argument("--demo", action="store_true", help="fly the scripted demonstration (take off, hold, land)")
+    p.add_argument(
+        "--gcs",
+        action="append",
+        metavar="URL",
+        help="ground-station link, udpout:HOST:PORT or udpin:[HOST:]PORT; repeatable "
+        "(default udpout:127.0.0.1:14550, where QGroundControl listens)",
+    )
+    p.add_argument(
+        "--api",
+        action="append",
+        metavar="URL",
+        help="API/offboard link for MAVSDK or MAVProxy; repeatable (default udpout:127.0.0.1:14540)",
+    )
+    p.add_argument(
+        "--identity",
+        choices=("px4", "ardupilot"),
+        default="px4",
+        help="how the vehicle names its modes on the wire: px4 (MAVSDK, QGC) or ardupilot (MAVProxy, "
+        "Mission Planner); default px4",
+    )
+    p.add_argument(
+        "--estimator",
+        choices=("truth", "filter"),
+        default="truth",
+        help="what the built-in stack flies on: ground truth, or a filter over the simulated sensors",
+    )
+    p.add_argument("--system-id", type=int, default=1, help="MAVLink system id of the first vehicle (default 1)")
+    p.add_argument(
+        "--duration", type=float, default=None, help="sim seconds (default: until Ctrl-C; the demo flies 20)"
+    )
+    p.add_argument("--altitude", type=float, default=5.0, help="demo hold altitude, m (default 5)")
     p.add_argument("--speed", default="1", help="1 = real time, N = N× real time, max = as fast as possible")
     p.add_argument("--seed", type=int, default=0, help="seed of every sensor's noise (default 0)")
     p.add_argument(

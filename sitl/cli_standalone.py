@@ -1,0 +1,159 @@
+"""`sitl run` (and `sitl run --standalone`): standalone vehicles that ground stations fly."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+import time
+
+from sitl.config import ConfigError
+from sitl.link.datagram import LinkSpec, LinkSpecError
+
+GCS_DEFAULT = "udpout:127.0.0.1:14550"
+API_DEFAULT = "udpout:127.0.0.1:14540"
+STATUS_EVERY_S = 5.0  # sim seconds between status lines
+_LEVELS = {"EMERGENCY": "CRITICAL", "ALERT": "CRITICAL", "CRITICAL": "CRITICAL", "ERROR": "ERROR", "WARNING": "WARN"}
+
+
+def _links(args: argparse.Namespace) -> tuple[str, ...]:
+    links = [*(args.gcs or [GCS_DEFAULT]), *(args.api or [API_DEFAULT])]
+    for text in links:
+        try:
+            LinkSpec.parse(text)
+        except LinkSpecError as e:
+            raise ConfigError("--gcs/--api", "", "udpout:HOST:PORT or udpin:[HOST:]PORT", text, detail=str(e)) from None
+    return tuple(links)
+
+
+def run_standalone(args: argparse.Namespace) -> int:
+    from sitl.cli import _close_recording, _home, _open_recording, _speed
+    from sitl.env import EnvironmentConfig
+    from sitl.link.fleet import read_fleet_file
+    from sitl.standalone import Standalone, StandaloneConfig
+
+    logging.basicConfig(level=getattr(logging, args.log_level.upper()), format="%(asctime)s %(levelname)s %(message)s")
+    if args.count < 1:
+        raise ConfigError("--count", "", "an integer ≥ 1", args.count)
+    config = StandaloneConfig(
+        links=_links(args),
+        speed=_speed(args.speed),
+        style=args.identity,
+        estimator=args.estimator,
+        first_system_id=args.system_id,
+    )
+    if args.fleet:
+        specs = read_fleet_file(args.fleet)
+        vehicles, positions, seeds = [s.vehicle for s in specs], [s.position for s in specs], [s.seed for s in specs]
+    else:
+        vehicles, positions, seeds = [args.vehicle] * args.count, None, None
+    try:
+        standalone = Standalone(
+            vehicles,
+            config=config,
+            environment=EnvironmentConfig(home=_home(args.home)),
+            seed=args.seed,
+            positions=positions,
+            seeds=seeds,
+        )
+    except (OSError, ValueError) as e:
+        if isinstance(e, ConfigError):
+            raise
+        print(f"sitl: error: {e}", file=sys.stderr)
+        return 2
+
+    def terminate(*_: object) -> None:  # SIGTERM ends the run like Ctrl-C (recordings closed)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, terminate)
+    names = ", ".join(f"{p.world.vehicle.name} (system {p.system_id})" for p in standalone.pilots)
+    speed = "as fast as possible" if config.speed is None else f"{config.speed:g}× real time"
+    print(f"sitl: standalone {names}, {args.identity} identity, {speed}", flush=True)
+    for link in standalone.links:
+        print(f"sitl:   MAVLink on {link.spec}", flush=True)
+    print(
+        "sitl: connect QGroundControl (it listens on UDP 14550), `mavproxy.py --master=udpin:127.0.0.1:14550` "
+        "or MAVSDK (`udpin://0.0.0.0:14540`); Ctrl-C to stop",
+        flush=True,
+    )
+    recording, recorders = _standalone_recording(args, standalone, _open_recording)
+    status = _Status(standalone)
+    standalone.observers.append(status)
+    start = time.monotonic()
+    try:
+        standalone.run(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        standalone.close()
+        _close_recording(recording, recorders)
+        wall = time.monotonic() - start
+        sim_s = standalone.time_us * 1e-6
+        print(f"sitl: {sim_s:.1f} s of sim time in {wall:.1f} s of wall time", file=sys.stderr)
+        for link in standalone.links:
+            rejected = ", ".join(f"{k} {v}" for k, v in link.rejections.counts.items()) or "none"
+            print(
+                f"sitl: {link.spec}: {link.stats.received} messages in, {link.stats.sent} out, rejected: {rejected}",
+                file=sys.stderr,
+            )
+        for p in standalone.pilots:
+            rejected = ", ".join(f"{k} {v}" for k, v in p.services.rejections.counts.items()) or "none"
+            print(f"sitl: system {p.system_id}: requests refused: {rejected}", file=sys.stderr)
+    return 0
+
+
+class _Status:
+    """A status line per vehicle every few sim seconds, and every event the stacks report."""
+
+    def __init__(self, standalone) -> None:
+        self.standalone = standalone
+        self.every_us = round(STATUS_EVERY_S * 1e6)
+        self.next_us = 0
+
+    def __call__(self, standalone) -> None:
+        if standalone.time_us < self.next_us:
+            return
+        self.next_us = standalone.time_us + self.every_us
+        for p in standalone.pilots:
+            s = p.world.state
+            print(
+                f"  t {standalone.time_us * 1e-6:8.1f} s  system {p.system_id}: {p.stack.mode.value:<8} "
+                f"{'armed' if p.stack.armed else 'disarmed':<8} {p.stack.landed_state.name.lower():<9} "
+                f"alt {-float(s.position[0, 2]):6.2f} m  "
+                f"N {float(s.position[0, 0]):7.2f} E {float(s.position[0, 1]):7.2f}",
+                flush=True,
+            )
+
+
+def _standalone_recording(args: argparse.Namespace, standalone, open_recording) -> tuple:
+    """One recording, a recorder per vehicle: setpoints from each stack, its events and arming."""
+    names = ", ".join(sorted({p.world.vehicle.name for p in standalone.pilots}))
+    recording = open_recording(args, f"sitl run {names} (standalone, {len(standalone.pilots)} vehicle(s))")
+    if recording is None:
+        return None, []
+    from sitl.viz.recorder import FlightRecorder
+
+    recorders = []
+    try:
+        several = len(standalone.pilots) > 1
+        for i, p in enumerate(standalone.pilots):
+            recorder = FlightRecorder(
+                p.world, recording, index=i, armed=lambda s=p.stack: s.armed, legend_with_vehicle=several
+            )
+            recorder.capture_logs("sitl", prefix=f"system {p.system_id}")
+            recorders.append(recorder)
+
+            def setpoint(world, recorder=recorder, stack=p.stack) -> None:
+                target = stack.setpoint().position
+                if target is not None:
+                    recorder.set_setpoint(target)
+
+            p.world.add_observer(setpoint)
+            p.event_sinks.append(lambda e, r=recorder: r.event(e.text, _LEVELS.get(e.severity.name, "INFO")))
+    except BaseException:
+        for recorder in recorders:
+            recorder.close()
+        recording.close()
+        raise
+    return recording, recorders

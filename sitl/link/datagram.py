@@ -1,0 +1,162 @@
+"""Ground-station links of the standalone vehicle: MAVLink over UDP, as PX4's and ArduPilot's are.
+
+`udpout:HOST:PORT` sends to a fixed address (QGroundControl listens on 14550, MAVSDK-based apps
+on 14540, MAVProxy with `--master=udpin:…`): a `udpin` client cannot speak first, so the vehicle
+does. `udpin:HOST:PORT` binds and answers whoever spoke to it (several clients at once). Both
+bind 127.0.0.1 unless a host is given. Every byte goes through the hardened `Decoder`; what it
+refuses is counted per link.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import socket
+import time
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import development as mavlink
+
+from sitl.link.mavlink import Decoder
+from sitl.rejections import Rejections
+
+log = logging.getLogger("sitl.link")
+
+LOCALHOST = "127.0.0.1"
+CLIENT_FORGET_S = 30.0  # a udpin client silent this long (wall time) is no longer sent to
+MAX_CLIENTS = 16
+
+
+class LinkSpecError(ValueError):
+    """A link URL that cannot be used (says which and why)."""
+
+
+@dataclass(frozen=True)
+class LinkSpec:
+    """`udpout:HOST:PORT` or `udpin:HOST:PORT` (host optional for udpin: `udpin::14550`, `udpin:14550`)."""
+
+    mode: str  # "udpout" | "udpin"
+    host: str
+    port: int
+
+    @classmethod
+    def parse(cls, text: str) -> LinkSpec:
+        parts = text.split(":")
+        if parts[0] not in ("udpout", "udpin") or len(parts) not in (2, 3):
+            raise LinkSpecError(f"expected udpout:HOST:PORT or udpin:[HOST:]PORT, got {text!r}")
+        host = parts[1] if len(parts) == 3 else ""
+        if parts[0] == "udpout" and not host:
+            raise LinkSpecError(f"udpout needs a host: udpout:127.0.0.1:PORT, got {text!r}")
+        try:
+            port = int(parts[-1])
+        except ValueError:
+            raise LinkSpecError(f"port must be an integer in {text!r}") from None
+        if not 0 < port < 65536:
+            raise LinkSpecError(f"port must be in 1…65535 in {text!r}")
+        return cls(parts[0], host or LOCALHOST, port)
+
+    def __str__(self) -> str:
+        return f"{self.mode}:{self.host}:{self.port}"
+
+
+@dataclass
+class LinkStats:
+    received: int = 0
+    sent: int = 0
+    send_errors: int = 0
+    clients: set[tuple[str, int]] = field(default_factory=set)
+
+
+class DatagramLink:
+    """One UDP MAVLink link: `poll()` returns the verified messages that arrived, `send(frame)`
+    sends one packed frame to the link's peer(s). Never raises for what the network does."""
+
+    def __init__(self, spec: LinkSpec | str, link_id: int) -> None:
+        self.spec = LinkSpec.parse(spec) if isinstance(spec, str) else spec
+        self.id = link_id
+        self.label = f"link {link_id} ({self.spec})"
+        self.rejections = Rejections(f"MAVLink input on {self.label}")
+        self.decoder = Decoder(rejections=self.rejections, dialect=mavlink)
+        self.stats = LinkStats()
+        self._clients: dict[tuple[str, int], float] = {}
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if self.spec.mode == "udpin":
+                self.sock.bind((self.spec.host, self.spec.port))
+            else:
+                self.sock.bind((LOCALHOST if _is_loopback(self.spec.host) else "", 0))
+                self._remote = (socket.gethostbyname(self.spec.host), self.spec.port)
+        except OSError as e:
+            self.sock.close()
+            raise LinkSpecError(f"{self.spec}: cannot open ({e.strerror or e})") from None
+        self.sock.setblocking(False)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    def poll(self) -> list[mavlink.MAVLink_message]:
+        out: list[mavlink.MAVLink_message] = []
+        for _ in range(256):  # bounded: a flood cannot starve the simulation
+            try:
+                data, address = self.sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:  # ICMP unreachable from an earlier send: nobody listens yet
+                continue
+            except OSError as e:
+                log.warning("%s: receive failed: %s", self.label, e)
+                break
+            if self.spec.mode == "udpin":
+                self._heard(address)
+            out.extend(self.decoder.feed(data))
+        self.stats.received += len(out)
+        return out
+
+    def _heard(self, address: tuple[str, int]) -> None:
+        if address not in self._clients:
+            if len(self._clients) >= MAX_CLIENTS:
+                oldest = min(self._clients, key=self._clients.__getitem__)
+                del self._clients[oldest]
+            log.info("%s: client %s:%d connected", self.label, *address)
+            self.stats.clients.add(address)
+        self._clients[address] = time.monotonic()
+
+    def peers(self) -> list[tuple[str, int]]:
+        if self.spec.mode == "udpout":
+            return [self._remote]
+        now = time.monotonic()
+        for address in [a for a, t in self._clients.items() if now - t > CLIENT_FORGET_S]:
+            del self._clients[address]
+            log.info("%s: client %s:%d silent for %.0f s, forgotten", self.label, *address, CLIENT_FORGET_S)
+        return list(self._clients)
+
+    def send(self, frames: list[bytes]) -> None:
+        """Send frames to every peer; a full buffer or an unreachable peer costs that frame only."""
+        peers = self.peers()
+        for frame in frames:
+            for address in peers:
+                try:
+                    self.sock.sendto(frame, address)
+                    self.stats.sent += 1
+                except (BlockingIOError, ConnectionRefusedError):
+                    self.stats.send_errors += 1
+                except OSError as e:
+                    self.stats.send_errors += 1
+                    if self.stats.send_errors in (1, 100, 10000):
+                        log.warning("%s: send to %s:%d failed: %s", self.label, *address, e)
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.sock.close()
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return socket.gethostbyname(host).startswith("127.")
+    except OSError:
+        return False

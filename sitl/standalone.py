@@ -1,0 +1,293 @@
+"""The standalone vehicle: the emulator *is* the MAVLink vehicle, flown by its built-in stack.
+
+Each step, in order (one clock: the worlds' sim time, integer µs):
+
+1. **link in** — datagrams that arrived on the ground-station links are decoded and handed to
+   every vehicle's services (each keeps what is addressed to its system id); replies go out at once;
+2. **control** — each vehicle's estimator reads its world, the flight stack turns the estimate
+   into actuator commands;
+3. **physics and sensors** — each world steps;
+4. **link out** — at the telemetry rate, each vehicle's services see a snapshot and send what is
+   due (heartbeats, streams, events as STATUSTEXT, parameter and mission transfers).
+
+At `speed` 1 (the default: ground stations expect real time) the loop waits for the wall clock
+between steps, serving the sockets while it waits; at N it runs N× faster, so every timeout and
+heartbeat that the services keep in sim time scales with it; `None` runs as fast as it can. A
+loop that falls behind real time does not try to catch up in a burst: it says so once and re-bases.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import select
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sitl.control.interface import Battery, Event
+from sitl.env import EnvironmentConfig
+from sitl.link.datagram import DatagramLink, LinkSpec
+from sitl.world import World
+
+log = logging.getLogger("sitl.standalone")
+
+DEFAULT_LINKS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540")  # QGC / MAVProxy, MAVSDK apps
+MAX_LAG_S = 0.5  # behind real time by more than this: re-base instead of a catch-up burst
+
+
+@dataclass(frozen=True)
+class StandaloneConfig:
+    """How the standalone vehicles run and talk."""
+
+    links: tuple[str, ...] = DEFAULT_LINKS
+    speed: float | None = 1.0  # × real time; None = as fast as possible
+    style: str = "px4"  # mode identity on the wire: "px4" or "ardupilot"
+    estimator: str = "truth"  # "truth" or "filter" (over the simulated sensors)
+    telemetry_hz: float = 50.0  # how often the services see a snapshot (the fastest stream's rate)
+    first_system_id: int = 1
+    spacing_m: float = 3.0  # vehicles side by side, east of each other
+
+
+@dataclass
+class Pilot:
+    """One vehicle: its world, estimator, flight stack and MAVLink services."""
+
+    system_id: int
+    world: World
+    estimator: Any
+    stack: Any
+    services: Any
+    estimate: Any = None  # the estimator's view of `world` now (after the last step)
+    events: list[Event] = field(default_factory=list)  # drained from the stack, not yet sent by the services
+    event_sinks: list[Callable[[Event], None]] = field(default_factory=list)  # e.g. a flight recorder's log
+
+
+class _EventTap:
+    """The stack as the services see it, except that its events were drained by the runner (so a
+    recorder and the services both get every one): `drain_events` hands over the runner's copy."""
+
+    def __init__(self, stack: Any, pilot_events: list[Event]) -> None:
+        self._stack = stack
+        self._events = pilot_events
+
+    def drain_events(self) -> list[Event]:
+        out = list(self._events)
+        self._events.clear()
+        return out
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stack, name)
+
+
+class Standalone:
+    """N standalone vehicles on shared ground-station links, stepped together.
+
+    `step()` advances every vehicle by one step (no waiting); `run()` paces steps against the wall
+    clock until `duration_s` of sim time, `stop()` or Ctrl-C; `start()` runs it on a thread."""
+
+    def __init__(
+        self,
+        vehicles: Sequence[Any] = ("iris",),
+        *,
+        config: StandaloneConfig | None = None,
+        environment: EnvironmentConfig | None = None,
+        seed: int = 0,
+        positions: Sequence[Sequence[float]] | None = None,
+        seeds: Sequence[int] | None = None,
+    ) -> None:
+        from sitl.control import FlightStack, make_estimator
+        from sitl.link.gcs import GcsVehicle
+
+        self.config = config or StandaloneConfig()
+        if self.config.style not in ("px4", "ardupilot"):
+            raise ValueError(f"style must be 'px4' or 'ardupilot', got {self.config.style!r}")
+        if self.config.speed is not None and not (self.config.speed > 0 and math.isfinite(self.config.speed)):
+            raise ValueError(f"speed must be a positive real-time factor or None, got {self.config.speed!r}")
+        if not vehicles:
+            raise ValueError("at least one vehicle")
+        first = self.config.first_system_id
+        if not 1 <= first <= 255 - len(vehicles) or first + len(vehicles) - 1 > 254:
+            raise ValueError(f"system ids {first}…{first + len(vehicles) - 1} must lie in 1…254")
+        self.environment = environment or EnvironmentConfig()
+        self.links: list[DatagramLink] = []
+        try:
+            for i, spec in enumerate(self.config.links):
+                self.links.append(DatagramLink(LinkSpec.parse(spec), i))
+        except BaseException:
+            self.close()
+            raise
+        self.pilots: list[Pilot] = []
+        for i, vehicle in enumerate(vehicles):
+            world = World(vehicle, 1, seed=seeds[i] if seeds else seed + i, environment=self.environment)
+            start = list(positions[i]) if positions else [0.0, self.config.spacing_m * i, 0.0]
+            world.reset(position=start)
+            stack = FlightStack(world.vehicle, self.environment.home, start=np.array(start, dtype=float))
+            events: list[Event] = []
+            services = GcsVehicle(first + i, _EventTap(stack, events), style=self.config.style, vehicle=world.vehicle)
+            for link in self.links:
+                services.add_link(link.id)
+            estimator = make_estimator(self.config.estimator, world, 0)
+            self.pilots.append(Pilot(first + i, world, estimator, stack, services, estimator.update(world), events))
+        self.dt_us = self.pilots[0].world.sim.dt_us
+        if any(p.world.sim.dt_us != self.dt_us for p in self.pilots):
+            raise ValueError("every vehicle must step at the same rate")
+        self._tick_every = max(1, round(1e6 / self.config.telemetry_hz / self.dt_us))
+        self._steps = 0
+        self._packers = self._make_packers()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.RLock()  # step() vs. inspection from another thread
+        self.observers: list[Callable[[Standalone], None]] = []
+        self.lagged = 0  # times the loop fell behind real time and re-based
+        self.error: BaseException | None = None
+
+    # --- wire ---------------------------------------------------------------------------
+    def _make_packers(self) -> dict[tuple[int, int], Any]:
+        """One MAVLink encoder per (vehicle, link): each link sees its own gap-free sequence."""
+        from pymavlink.dialects.v20 import development as mavlink
+
+        packers = {}
+        for p in self.pilots:
+            for link in self.links:
+                mav = mavlink.MAVLink(None, srcSystem=p.system_id, srcComponent=1)
+                mav.WIRE_PROTOCOL_VERSION = "2.0"
+                packers[(p.system_id, link.id)] = mav
+        return packers
+
+    def _send(self, pilot: Pilot, out: list[tuple[int | None, Any]]) -> None:
+        if not out:
+            return
+        frames: dict[int, list[bytes]] = {}
+        for link_id, msg in out:
+            targets = [link.id for link in self.links] if link_id is None else [link_id]
+            for lid in targets:
+                mav = self._packers[(pilot.system_id, lid)]
+                try:
+                    frames.setdefault(lid, []).append(bytes(msg.pack(mav)))
+                except Exception as e:  # a field out of range is our bug: say which, keep flying
+                    log.error("vehicle %d: cannot pack %s: %s", pilot.system_id, msg.get_type(), e)
+                    continue
+                mav.seq = (mav.seq + 1) % 256
+        for lid, batch in frames.items():
+            self.links[lid].send(batch)
+
+    def _link_in(self) -> None:
+        for link in self.links:
+            messages = link.poll()
+            if not messages:
+                continue
+            for pilot in self.pilots:
+                t = pilot.world.time_us
+                for msg in messages:
+                    self._send(pilot, pilot.services.handle(msg, link.id, t))
+
+    # --- the step -----------------------------------------------------------------------
+    @property
+    def time_us(self) -> int:
+        return self.pilots[0].world.time_us
+
+    def step(self) -> None:
+        """One step of every vehicle: link in, control, physics and sensors, link out."""
+        with self._lock:
+            self._link_in()
+            for pilot in self.pilots:
+                world = pilot.world
+                sim = world.sim
+                battery = Battery(
+                    float(sim.outputs.battery_voltage[0]),
+                    float(sim.outputs.battery_current[0]),
+                    float(sim.state.state_of_charge[0]) if world.vehicle.battery is not None else math.nan,
+                )
+                actuators = pilot.stack.update(world.time_us, pilot.estimate, battery)
+                world.step(actuators=actuators)
+                pilot.estimate = pilot.estimator.update(world)
+                events = pilot.stack.drain_events()
+                if events:
+                    pilot.events.extend(events)
+                    for sink in pilot.event_sinks:
+                        for event in events:
+                            sink(event)
+            self._steps += 1
+            if self._steps % self._tick_every == 0:
+                self._link_out()
+            for fn in self.observers:
+                fn(self)
+
+    def _link_out(self) -> None:
+        from sitl.link.gcs import VehicleSnapshot
+
+        for pilot in self.pilots:
+            world = pilot.world
+            snapshot = VehicleSnapshot.from_world(world, 0, pilot.estimate, pilot.stack.home)
+            self._send(pilot, pilot.services.tick(world.time_us, snapshot))
+
+    # --- pacing -------------------------------------------------------------------------
+    def run(self, duration_s: float | None = None) -> None:
+        """Step until `duration_s` of sim time has passed (None: until `stop()`), paced by `speed`."""
+        speed = self.config.speed
+        end_us = None if duration_s is None else self.time_us + round(duration_s * 1e6)
+        fds = [link.sock for link in self.links]
+        wall0, sim0 = time.monotonic(), self.time_us
+        while not self._stop.is_set() and (end_us is None or self.time_us < end_us):
+            if speed is not None:
+                due = wall0 + (self.time_us + self.dt_us - sim0) * 1e-6 / speed
+                while True:
+                    wait = due - time.monotonic()
+                    if wait <= 0:
+                        break
+                    ready, _, _ = select.select(fds, [], [], wait)
+                    if ready:
+                        with self._lock:
+                            self._link_in()
+                if -wait > MAX_LAG_S:
+                    self.lagged += 1
+                    if self.lagged in (1, 10, 100, 1000):
+                        log.warning(
+                            "running %.2f s behind %g× real time (%d time(s)); re-basing the clock", -wait, speed,
+                            self.lagged,
+                        )
+                    wall0, sim0 = time.monotonic(), self.time_us
+            self.step()
+
+    def start(self, duration_s: float | None = None) -> Standalone:
+        """Run on a background thread (tests, notebooks); `stop()` ends it."""
+
+        def target() -> None:
+            try:
+                self.run(duration_s)
+            except BaseException as e:  # surfaced by stop()/join()
+                self.error = e
+                log.exception("standalone loop failed")
+
+        self._stop.clear()
+        self._thread = threading.Thread(target=target, name="sitl-standalone", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            self._thread = None
+        if self.error is not None:
+            error, self.error = self.error, None
+            raise RuntimeError("the standalone loop failed") from error
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+            self._thread = None
+        for link in self.links:
+            link.close()
+
+    def __enter__(self) -> Standalone:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
