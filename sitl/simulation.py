@@ -79,6 +79,25 @@ class Simulation:
         self._zero_wind = np.zeros((1, 3))
         self._reference_density = np.ascontiguousarray(self.params.column(DENSITY_REFERENCE))
 
+    @property
+    def actuators(self) -> np.ndarray:
+        """The actuator commands held now, (N, C) normalized: the last valid ones accepted.
+
+        A read-only view of the live buffer (no copy, so an observer reading it every step pays
+        nothing): it changes with the next `step`; copy it to keep it."""
+        view = self._actuators.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def output_array(self) -> np.ndarray:
+        """The kernel outputs of the last step as one (N, 5) array, read-only, no copy: specific
+        force x, y, z (m/s², FRD), battery voltage (V), current (A) — what `outputs` names.
+        For recorders that copy all of them per step in one go."""
+        view = self._out.view()
+        view.flags.writeable = False
+        return view
+
     def reset(self, **initial: Any) -> None:
         """Restart at t = 0 from an initial state (see `State.initial` for the fields).
 
@@ -151,7 +170,9 @@ class Simulation:
             raise CommandError(f"{what} commands must be numbers, got {value!r}") from None
         width = held.shape[1]
         if array.shape == (width,):
-            array = array[None, :]
+            # one command for every vehicle: copied out to (N, C) so the compiled kernel sees the
+            # same C-contiguous float64 layout as an (N, C) command (no second specialisation)
+            array = array[None, :] if held.shape[0] == 1 else np.ascontiguousarray(np.broadcast_to(array, held.shape))
         if array.shape != held.shape:
             raise CommandError(
                 f"expected {width} {what} values per vehicle for {self.vehicle.name!r} "

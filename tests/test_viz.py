@@ -77,7 +77,7 @@ class Truth:
         self.q.append(s.attitude.copy())
         self.rate.append(s.body_rate.copy())
         self.omega.append(s.rotor_speed.copy())
-        self.act.append(world.sim._actuators.copy())
+        self.act.append(world.sim.actuators.copy())
         self.force.append(world.sim.outputs.specific_force.copy())
         r = world.readings
         if r.imu[0] is not None:

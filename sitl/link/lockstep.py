@@ -106,6 +106,12 @@ class VehicleServer:
         self.waiting_since: tuple[int, float] | None = None
         self._preempt: Callable[[], bool] | None = None
 
+    @property
+    def armed(self) -> bool:
+        """Whether the peer's last controls said armed (HIL_ACTUATOR_CONTROLS mode bit 128);
+        False between sessions. Read-only: only the peer's messages arm the vehicle."""
+        return self._armed
+
     # --- one connected peer -------------------------------------------------------------
     def serve(self, peer: Peer, stop: threading.Event, preempt: Callable[[], bool] | None = None) -> None:
         """Run the contract with `peer` until it goes away or `stop` is set; a stalled session

@@ -196,7 +196,7 @@ class FlightRecorder:
         self.dt_us = int(sim.dt_us)
         if not batch_s > 0 or not latency_s > 0:
             raise ValueError("batch_s and latency_s must be > 0")
-        width = sim.state.array.shape[1] + sim._out.shape[1] + self.channel_count + 24  # floats per vehicle-row
+        width = sim.state.array.shape[1] + sim.output_array.shape[1] + self.channel_count + 24  # floats per vehicle-row
         rows_fit = int(max_buffer_mb * 2**20 // (8 * width * self.count + 700))  # + the row views
         self.capacity = max(2, min(math.ceil(batch_s * 1e6 / self.dt_us), rows_fit))
         self.latency_s = float(latency_s)
@@ -248,7 +248,7 @@ class FlightRecorder:
         width = sim.state.array.shape[1]
         self._t = np.zeros(cap, dtype=np.int64)
         self._state = np.zeros((cap, n, width))
-        self._out = np.zeros((cap, n, sim._out.shape[1]))
+        self._out = np.zeros((cap, n, sim.output_array.shape[1]))
         self._act = np.zeros((cap, n, self.channel_count))
         self._landed = np.zeros((cap, n), dtype=bool)
         self._armed = np.zeros((cap, n), dtype=bool)
@@ -749,9 +749,8 @@ def record_fleet(fleet: Any, recording: Any) -> list[FlightRecorder]:
     several = len(fleet.worlds) > 1
     try:
         for i, (world, server) in enumerate(zip(fleet.worlds, fleet.servers, strict=True)):
-            # VehicleServer keeps its armed flag private: read here, never written, once per step
             recorder = FlightRecorder(
-                world, recording, index=i, armed=lambda s=server: s._armed, legend_with_vehicle=several
+                world, recording, index=i, armed=lambda s=server: s.armed, legend_with_vehicle=several
             )
             recorder.capture_logs("sitl", prefix=server.label)
             recorder.event(f"{server.label} on {fleet.endpoints[i].address}")
