@@ -1,0 +1,288 @@
+"""The whole cascade for N vehicles in one compiled pass: position → velocity → acceleration →
+thrust vector + yaw → attitude → body rate → angular acceleration → torque → rotors → commands.
+
+Data are plain float64 arrays with named columns (the core's layout idea, `sitl.model.params`),
+one row per vehicle, so a batch of N vehicles (a Monte-Carlo sweep) is the same call as one:
+
+    estimate  (N, E_SIZE)  position, velocity, attitude wxyz, body rate
+    setpoint  (N, S_SIZE)  target position (NaN = velocity-controlled), velocity (feed-forward or
+                           setpoint), acceleration feed-forward, yaw, yaw rate, speed limits, flags
+    gains     (N, G_SIZE)  the parameters in the cascade's units (`sitl.control.parameters`)
+    vehicle   (N, V_SIZE)  mass, inertia, rotor and command-curve constants (`vehicle_row`)
+    rotors    (N, R, 7)    B⁺ rows (6) and channel per rotor
+    state     (N, X_SIZE)  integrators and derivative filters (zeros to start)
+    → actuators (N, C) in [0, 1], diagnostics (N, D_SIZE)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sitl.control.allocation import (
+    SAT_ROLL_PITCH,
+    SAT_THRUST_DOWN,
+    SAT_THRUST_UP,
+    SAT_YAW,
+    allocate,
+    rotor_thrust_range,
+    thrust_to_command,
+)
+from sitl.control.attitude import attitude_to_rate, body_z, thrust_to_attitude
+from sitl.control.position import acceleration_to_specific_force, position_to_velocity, velocity_to_acceleration
+from sitl.control.rate import acceleration_to_torque, rate_to_acceleration
+from sitl.model._jit import njit
+from sitl.vehicle import Vehicle
+
+# estimate columns
+E_POSITION, E_VELOCITY, E_ATTITUDE, E_RATE, E_SIZE = 0, 3, 6, 10, 13
+
+# setpoint columns
+S_POSITION, S_VELOCITY, S_ACCEL = 0, 3, 6
+S_YAW, S_YAW_RATE, S_SPEED_XY, S_SPEED_UP, S_SPEED_DOWN, S_FLAGS = 9, 10, 11, 12, 13, 14
+S_SIZE = 15
+FLAG_IDLE = 1  # armed on the ground: rotors at idle, loops reset
+FLAG_GROUNDED = 2  # commanding but still in ground contact: integrators held at zero
+
+# gain columns (units: see sitl.control.parameters)
+G_RATE = 0  # 3 × 4 block: roll, pitch, yaw × P, I, D, FF
+G_ROLL_P, G_PITCH_P, G_YAW_P, G_YAW_WEIGHT = 12, 13, 14, 15
+G_RATE_MAX_RP, G_RATE_MAX_YAW, G_RATE_INT_LIM, G_DTERM_CUTOFF = 16, 17, 18, 19
+G_XY_P, G_Z_P = 20, 21
+G_XY_VEL_P, G_XY_VEL_I, G_XY_VEL_D, G_Z_VEL_P, G_Z_VEL_I, G_Z_VEL_D = 22, 23, 24, 25, 26, 27
+G_VEL_INT_LIM, G_ACC_XY, G_ACC_Z, G_TILT_MAX, G_THR_MIN, G_THR_MAX, G_VEL_D_CUTOFF = 28, 29, 30, 31, 32, 33, 34
+G_MOTOR_LEAD = 35
+G_SIZE = 36
+
+# vehicle columns
+V_MASS, V_GRAVITY, V_INERTIA, V_KF = 0, 1, 2, 11
+V_CURVE, V_SCALE, V_OFFSET, V_EXPO, V_SPEED_MIN, V_SPEED_MAX = 12, 13, 14, 15, 16, 17
+V_THRUST_MIN, V_THRUST_MAX, V_FORCE_MAX, V_TAU = 18, 19, 20, 21
+V_SIZE = 22
+R_ALLOC, R_CHANNEL, R_SIZE = 0, 6, 7
+
+# controller state columns
+X_VEL_I, X_VEL_PREV, X_VEL_DOT = 0, 3, 6
+X_RATE_I, X_RATE_PREV, X_RATE_DOT = 9, 12, 15
+X_SAT, X_STARTED = 18, 19
+X_OMEGA_PREV = 20  # up to 12 rotors: last rotor-speed demand (motor-lag lead)
+MAX_ROTORS = 12
+X_SIZE = X_OMEGA_PREV + MAX_ROTORS
+
+# diagnostics columns
+D_VEL_SP, D_ACC_SP, D_ATTITUDE_SP, D_RATE_SP, D_THRUST, D_ALPHA_SP, D_SAT = 0, 3, 6, 10, 13, 14, 17
+D_SIZE = 18
+
+
+def vehicle_row(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
+    """The (V_SIZE,) constants and (R, R_SIZE) rotor rows of one vehicle for `cascade`."""
+    if vehicle.rotor_count > MAX_ROTORS:
+        raise ValueError(f"the controller flies ≤ {MAX_ROTORS} rotors; {vehicle.name} has {vehicle.rotor_count}")
+    v = np.zeros(V_SIZE)
+    v[V_MASS] = vehicle.mass
+    v[V_GRAVITY] = vehicle.gravity
+    v[V_INERTIA : V_INERTIA + 9] = vehicle.inertia.ravel()
+    v[V_KF] = vehicle.rotor.thrust_coefficient
+    c = vehicle.command
+    v[V_CURVE] = 0.0 if c.curve == "linear" else 1.0
+    v[V_SCALE], v[V_OFFSET], v[V_EXPO] = c.scale, c.offset, c.expo
+    v[V_SPEED_MIN], v[V_SPEED_MAX] = vehicle.rotor.speed_min, vehicle.rotor.speed_max
+    t_min, t_max = rotor_thrust_range(vehicle)
+    v[V_THRUST_MIN], v[V_THRUST_MAX] = t_min, t_max
+    alloc = vehicle.allocation()
+    v[V_FORCE_MAX] = vehicle.max_thrust()
+    v[V_TAU] = vehicle.rotor.time_constant_up
+    rotors = np.zeros((vehicle.rotor_count, R_SIZE))
+    rotors[:, R_ALLOC : R_ALLOC + 6] = alloc
+    rotors[:, R_CHANNEL] = [r.channel for r in vehicle.mixer.rotors]
+    return v, rotors
+
+
+@njit
+def _lowpass(previous: float, value: float, dt: float, cutoff_hz: float) -> float:
+    if cutoff_hz <= 0.0:
+        return value
+    k = dt / (dt + 1.0 / (2.0 * math.pi * cutoff_hz))
+    return previous + k * (value - previous)
+
+
+@njit
+def cascade(
+    estimate: np.ndarray,
+    setpoint: np.ndarray,
+    gains: np.ndarray,
+    vehicle: np.ndarray,
+    rotors: np.ndarray,
+    state: np.ndarray,
+    dt: float,
+    actuators: np.ndarray,
+    diag: np.ndarray,
+) -> None:
+    """One control step for each of N vehicles (rows); writes `actuators`, `state`, `diag`."""
+    n = estimate.shape[0]
+    nr = rotors.shape[1]
+    vel_sp = np.empty(3)
+    acc_sp = np.empty(3)
+    force = np.empty(3)
+    rate_sp = np.empty(3)
+    alpha = np.empty(3)
+    torque = np.empty(3)
+    thrusts = np.empty(nr)
+    for j in range(n):
+        est, sp, g, v, x = estimate[j], setpoint[j], gains[j], vehicle[j], state[j]
+        flags = int(sp[S_FLAGS])
+        pos = est[E_POSITION : E_POSITION + 3]
+        vel = est[E_VELOCITY : E_VELOCITY + 3]
+        q = est[E_ATTITUDE : E_ATTITUDE + 4]
+        rate = est[E_RATE : E_RATE + 3]
+        ok = True
+        for k in range(E_SIZE):
+            if not math.isfinite(est[k]):
+                ok = False
+        if (flags & FLAG_IDLE) or not ok:
+            for k in range(X_SIZE):
+                x[k] = 0.0
+            for k in range(D_SIZE):
+                diag[j, k] = 0.0
+            for r in range(nr):
+                actuators[j, int(rotors[j, r, R_CHANNEL])] = 0.0
+            continue
+        if x[X_STARTED] == 0.0:
+            for k in range(3):
+                x[X_VEL_PREV + k] = vel[k]
+                x[X_RATE_PREV + k] = rate[k]
+            x[X_STARTED] = 1.0
+        grounded = (flags & FLAG_GROUNDED) != 0
+        sat = int(x[X_SAT])
+        # derivative estimates (filtered differences of the measurement)
+        for k in range(3):
+            x[X_VEL_DOT + k] = _lowpass(x[X_VEL_DOT + k], (vel[k] - x[X_VEL_PREV + k]) / dt, dt, g[G_VEL_D_CUTOFF])
+            x[X_VEL_PREV + k] = vel[k]
+            x[X_RATE_DOT + k] = _lowpass(x[X_RATE_DOT + k], (rate[k] - x[X_RATE_PREV + k]) / dt, dt, g[G_DTERM_CUTOFF])
+            x[X_RATE_PREV + k] = rate[k]
+        if grounded:
+            for k in range(3):
+                x[X_VEL_I + k] = 0.0
+                x[X_RATE_I + k] = 0.0
+        # position → velocity → acceleration → specific force
+        position_to_velocity(
+            sp[S_POSITION : S_POSITION + 3],
+            sp[S_VELOCITY : S_VELOCITY + 3],
+            pos,
+            g[G_XY_P],
+            g[G_Z_P],
+            g[G_ACC_XY],
+            g[G_ACC_Z],
+            sp[S_SPEED_XY],
+            sp[S_SPEED_UP],
+            sp[S_SPEED_DOWN],
+            vel_sp,
+        )
+        freeze_xy = grounded or (sat & 16) != 0
+        freeze_z = grounded or (sat & 32) != 0
+        velocity_to_acceleration(
+            vel_sp,
+            vel,
+            sp[S_ACCEL : S_ACCEL + 3],
+            x[X_VEL_I : X_VEL_I + 3],
+            x[X_VEL_DOT : X_VEL_DOT + 3],
+            g[G_XY_VEL_P],
+            g[G_XY_VEL_I],
+            g[G_XY_VEL_D],
+            g[G_Z_VEL_P],
+            g[G_Z_VEL_I],
+            g[G_Z_VEL_D],
+            g[G_VEL_INT_LIM],
+            dt,
+            freeze_xy,
+            freeze_z,
+            acc_sp,
+        )
+        mass = v[V_MASS]
+        f_max = v[V_FORCE_MAX] / mass
+        force_flags = acceleration_to_specific_force(
+            acc_sp, v[V_GRAVITY], g[G_TILT_MAX], g[G_THR_MIN] * f_max, g[G_THR_MAX] * f_max, force
+        )
+        # thrust vector + yaw → attitude → rate
+        yaw = sp[S_YAW]
+        if not math.isfinite(yaw):
+            yaw = math.atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]))
+        qd = thrust_to_attitude(force[0], force[1], force[2], yaw)
+        attitude_to_rate(
+            q,
+            qd,
+            sp[S_YAW_RATE],
+            g[G_ROLL_P],
+            g[G_PITCH_P],
+            g[G_YAW_P],
+            g[G_YAW_WEIGHT],
+            g[G_RATE_MAX_RP],
+            g[G_RATE_MAX_YAW],
+            rate_sp,
+        )
+        rate_gains = g[G_RATE : G_RATE + 12].reshape((3, 4))
+        rate_to_acceleration(
+            rate_sp,
+            rate,
+            x[X_RATE_I : X_RATE_I + 3],
+            x[X_RATE_DOT : X_RATE_DOT + 3],
+            rate_gains,
+            g[G_RATE_INT_LIM],
+            dt,
+            grounded or (sat & SAT_ROLL_PITCH) != 0,
+            grounded or (sat & SAT_YAW) != 0,
+            alpha,
+        )
+        inertia = v[V_INERTIA : V_INERTIA + 9].reshape((3, 3))
+        acceleration_to_torque(alpha, rate, inertia, torque)
+        # collective: the specific force projected on the current thrust axis (Lee et al. 2010)
+        bx, by, bz = body_z(q[0], q[1], q[2], q[3])
+        collective = mass * max(-(force[0] * bx + force[1] * by + force[2] * bz), 0.0)
+        alloc_flags = allocate(
+            collective,
+            torque[0],
+            torque[1],
+            torque[2],
+            rotors[j, :, R_ALLOC : R_ALLOC + 6],
+            v[V_THRUST_MIN],
+            v[V_THRUST_MAX],
+            thrusts,
+        )
+        lead = g[G_MOTOR_LEAD] * v[V_TAU]
+        for r in range(nr):
+            omega = math.sqrt(thrusts[r] / v[V_KF])
+            demand = omega
+            if lead > 0.0 and x[X_STARTED] > 1.0:
+                # first-order motor-lag inversion: ask ahead by τ·Ω̇ (bounded by the curve's range)
+                demand = omega + lead * (omega - x[X_OMEGA_PREV + r]) / dt
+            x[X_OMEGA_PREV + r] = omega
+            demand = min(max(demand, 0.0), v[V_SPEED_MAX])
+            u = thrust_to_command(
+                v[V_KF] * demand * demand,
+                v[V_KF],
+                v[V_CURVE],
+                v[V_SCALE],
+                v[V_OFFSET],
+                v[V_EXPO],
+                v[V_SPEED_MIN],
+                v[V_SPEED_MAX],
+            )
+            actuators[j, int(rotors[j, r, R_CHANNEL])] = u
+        x[X_STARTED] = 2.0
+        # saturation memory for next step's anti-windup: 16 horizontal, 32 vertical
+        sat_next = alloc_flags & (SAT_ROLL_PITCH | SAT_YAW)
+        if force_flags & 1:
+            sat_next |= 16
+        if (force_flags & 2) or (alloc_flags & (SAT_THRUST_UP | SAT_THRUST_DOWN)):
+            sat_next |= 32
+        x[X_SAT] = float(sat_next)
+        d = diag[j]
+        for k in range(3):
+            d[D_VEL_SP + k] = vel_sp[k]
+            d[D_ACC_SP + k] = acc_sp[k]
+            d[D_RATE_SP + k] = rate_sp[k]
+            d[D_ALPHA_SP + k] = alpha[k]
+        d[D_ATTITUDE_SP], d[D_ATTITUDE_SP + 1], d[D_ATTITUDE_SP + 2], d[D_ATTITUDE_SP + 3] = qd
+        d[D_THRUST] = collective
+        d[D_SAT] = float(sat_next)

@@ -1,0 +1,181 @@
+"""The stack's parameters: PX4 names where PX4 has one, an ordered fixed table, live effect.
+
+Units differ from PX4 where the cascade does (documented per parameter): the rate and attitude
+gains command angular *acceleration* (rad/s² per rad/s, per rad), so they mean a bandwidth and
+are vehicle independent; PX4's MC_*RATE_* are normalised torques that depend on the airframe.
+The velocity gains (MPC_*_VEL_*_ACC) already are accelerations in PX4 and keep PX4's defaults.
+Angles are in degrees as in PX4 and converted once when set.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from sitl.control import cascade as C
+from sitl.control.interface import ACCEPTED, Outcome, Parameter, Result
+
+Apply = Callable[[str, float], None]
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    default: float
+    minimum: float
+    maximum: float
+    unit: str
+    description: str
+    kind: str = "float"
+    column: int = -1  # cascade gain column (−1: read by the stack's logic)
+    scale: float = 1.0  # gain = value × scale (degrees → radians)
+
+
+DEG = math.pi / 180.0
+
+
+def _rate(axis: str, base: int, p: float, i: float, d: float) -> list[Spec]:
+    a = axis.upper()
+    return [
+        Spec(f"MC_{a}RATE_P", p, 0.0, 500.0, "1/s", f"{axis} rate P: rad/s² per rad/s (≈ rate-loop bandwidth)",
+             column=C.G_RATE + base * 4 + 0),
+        Spec(f"MC_{a}RATE_I", i, 0.0, 1000.0, "1/s²", f"{axis} rate I: rad/s² per rad of integrated error",
+             column=C.G_RATE + base * 4 + 1),
+        Spec(f"MC_{a}RATE_D", d, 0.0, 5.0, "", f"{axis} rate D: rad/s² per rad/s² (on the measured rate)",
+             column=C.G_RATE + base * 4 + 2),
+        Spec(f"MC_{a}RATE_FF", 0.0, 0.0, 100.0, "1/s", f"{axis} rate feed-forward: rad/s² per rad/s of setpoint",
+             column=C.G_RATE + base * 4 + 3),
+    ]
+
+
+SPECS: tuple[Spec, ...] = (
+    # body-rate loop (angular-acceleration units; the torque is J α + ω × J ω)
+    *_rate("roll", 0, 18.0, 12.0, 0.08),
+    *_rate("pitch", 1, 18.0, 12.0, 0.08),
+    *_rate("yaw", 2, 8.0, 4.0, 0.0),
+    Spec("MC_RATE_I_LIM", 20.0, 0.0, 500.0, "rad/s²", "bound of each rate integral's contribution (own)",
+         column=C.G_RATE_INT_LIM),
+    Spec("IMU_DGYRO_CUTOFF", 30.0, 0.0, 1000.0, "Hz", "low-pass of the rate derivative for D (0: none)",
+         column=C.G_DTERM_CUTOFF),
+    Spec("MC_MOTOR_LEAD", 1.0, 0.0, 1.5, "", "motor-lag inversion: ask τ·Ω̇ ahead, τ = vehicle's time constant (own)",
+         column=C.G_MOTOR_LEAD),
+    # attitude loop
+    Spec("MC_ROLL_P", 6.0, 0.0, 30.0, "1/s", "roll attitude P: rad/s per rad", column=C.G_ROLL_P),
+    Spec("MC_PITCH_P", 6.0, 0.0, 30.0, "1/s", "pitch attitude P: rad/s per rad", column=C.G_PITCH_P),
+    Spec("MC_YAW_P", 2.8, 0.0, 10.0, "1/s", "yaw attitude P: rad/s per rad", column=C.G_YAW_P),
+    Spec("MC_YAW_WEIGHT", 0.4, 0.0, 1.0, "", "yaw weight of the attitude error (tilt first)", column=C.G_YAW_WEIGHT),
+    Spec("MC_ROLLRATE_MAX", 220.0, 0.0, 1800.0, "deg/s", "roll and pitch rate limit", column=C.G_RATE_MAX_RP,
+         scale=DEG),
+    Spec("MC_YAWRATE_MAX", 200.0, 0.0, 1800.0, "deg/s", "yaw rate limit", column=C.G_RATE_MAX_YAW, scale=DEG),
+    # position and velocity loops
+    Spec("MPC_XY_P", 0.95, 0.0, 5.0, "1/s", "horizontal position P", column=C.G_XY_P),
+    Spec("MPC_Z_P", 1.0, 0.0, 5.0, "1/s", "vertical position P", column=C.G_Z_P),
+    Spec("MPC_XY_VEL_P_ACC", 1.8, 0.0, 20.0, "1/s", "horizontal velocity P: m/s² per m/s", column=C.G_XY_VEL_P),
+    Spec("MPC_XY_VEL_I_ACC", 0.4, 0.0, 60.0, "1/s²", "horizontal velocity I", column=C.G_XY_VEL_I),
+    Spec("MPC_XY_VEL_D_ACC", 0.2, 0.0, 2.0, "", "horizontal velocity D", column=C.G_XY_VEL_D),
+    Spec("MPC_Z_VEL_P_ACC", 4.0, 0.0, 20.0, "1/s", "vertical velocity P", column=C.G_Z_VEL_P),
+    Spec("MPC_Z_VEL_I_ACC", 2.0, 0.0, 60.0, "1/s²", "vertical velocity I", column=C.G_Z_VEL_I),
+    Spec("MPC_Z_VEL_D_ACC", 0.0, 0.0, 2.0, "", "vertical velocity D", column=C.G_Z_VEL_D),
+    Spec("MPC_VEL_I_LIM", 4.0, 0.0, 20.0, "m/s²", "bound of the velocity integral's contribution (own)",
+         column=C.G_VEL_INT_LIM),
+    Spec("MPC_VELD_LP", 5.0, 0.0, 100.0, "Hz", "low-pass of the velocity derivative for D", column=C.G_VEL_D_CUTOFF),
+    Spec("MPC_ACC_HOR", 3.0, 0.5, 15.0, "m/s²", "horizontal braking acceleration toward a target",
+         column=C.G_ACC_XY),
+    Spec("MPC_ACC_DOWN_MAX", 3.0, 0.5, 15.0, "m/s²", "vertical braking acceleration toward a target",
+         column=C.G_ACC_Z),
+    Spec("MPC_TILTMAX_AIR", 45.0, 20.0, 89.0, "deg", "maximum tilt", column=C.G_TILT_MAX, scale=DEG),
+    Spec("MPC_THR_MIN", 0.12, 0.05, 0.5, "", "minimum collective, fraction of the maximum", column=C.G_THR_MIN),
+    Spec("MPC_THR_MAX", 1.0, 0.5, 1.0, "", "maximum collective, fraction of the maximum", column=C.G_THR_MAX),
+    Spec("MPC_THR_HOVER", 0.5, 0.05, 0.95, "", "hover command (derived from the vehicle; setting it scales the "
+         "mass the controller assumes, as a mis-set PX4 hover thrust would)"),
+    # speeds and modes
+    Spec("MPC_XY_CRUISE", 5.0, 0.5, 20.0, "m/s", "horizontal speed in missions, goto and RTL"),
+    Spec("MPC_XY_VEL_MAX", 12.0, 0.5, 20.0, "m/s", "horizontal speed limit (offboard)"),
+    Spec("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8.0, "m/s", "climb speed limit"),
+    Spec("MPC_Z_VEL_MAX_DN", 1.5, 0.5, 4.0, "m/s", "descent speed limit"),
+    Spec("MPC_TKO_SPEED", 1.5, 0.5, 5.0, "m/s", "takeoff climb speed"),
+    Spec("MPC_LAND_SPEED", 0.7, 0.2, 3.0, "m/s", "landing descent speed below MPC_LAND_ALT2"),
+    Spec("MPC_LAND_ALT1", 10.0, 0.0, 122.0, "m", "above this, descend at MPC_Z_VEL_MAX_DN"),
+    Spec("MPC_LAND_ALT2", 5.0, 0.0, 122.0, "m", "below this, descend at MPC_LAND_SPEED"),
+    Spec("MIS_TAKEOFF_ALT", 2.5, 0.5, 100.0, "m", "takeoff altitude above the takeoff point"),
+    Spec("RTL_RETURN_ALT", 60.0, 0.0, 500.0, "m", "RTL climbs to this altitude above home first"),
+    Spec("NAV_ACC_RAD", 2.0, 0.05, 200.0, "m", "default waypoint acceptance radius (horizontal)"),
+    Spec("NAV_MC_ALT_RAD", 0.8, 0.05, 10.0, "m", "waypoint acceptance (vertical)"),
+    Spec("COM_DISARM_LAND", 2.0, -1.0, 20.0, "s", "disarm this long after landing (< 0: never)"),
+    Spec("COM_DISARM_PRFLT", 10.0, -1.0, 60.0, "s", "disarm if no takeoff this long after arming (< 0: never)"),
+    Spec("COM_DL_LOSS_T", 10.0, 1.0, 300.0, "s", "ground-station link loss timeout"),
+    Spec("NAV_DLL_ACT", 2.0, 0.0, 3.0, "", "link-loss action: 0 none, 1 hold, 2 RTL, 3 land", kind="int32"),
+    Spec("COM_OF_LOSS_T", 1.0, 0.0, 60.0, "s", "offboard setpoint loss timeout"),
+    Spec("COM_ARM_WO_GPS", 0.0, 0.0, 1.0, "", "1: allow arming without a valid position estimate", kind="int32"),
+    Spec("BAT_LOW_THR", 0.15, 0.12, 0.5, "", "low battery warning (state of charge)"),
+    Spec("BAT_CRIT_THR", 0.07, 0.05, 0.25, "", "critical battery: RTL"),
+    Spec("BAT_EMERGEN_THR", 0.05, 0.03, 0.1, "", "emergency battery: land"),
+)
+
+
+class ParameterTable:
+    """Implements `interface.Parameters`: fixed order, range/kind checked, applied at once."""
+
+    def __init__(self, overrides: dict[str, float] | None = None, apply: Apply | None = None) -> None:
+        self._params = [
+            Parameter(s.name, float(s.default), s.kind, s.minimum, s.maximum, s.description, s.unit) for s in SPECS
+        ]
+        self._specs = {s.name: s for s in SPECS}
+        self._index = {p.name: i for i, p in enumerate(self._params)}
+        self._apply = apply
+        self.values: dict[str, float] = {p.name: p.value for p in self._params}
+        for name, value in (overrides or {}).items():
+            outcome = self.set(name, value)
+            if not outcome.accepted:
+                raise ValueError(outcome.reason)
+
+    def bind(self, apply: Apply) -> None:
+        """Route every (current and future) value to `apply(name, value)`."""
+        self._apply = apply
+        for p in self._params:
+            apply(p.name, p.value)
+
+    def spec(self, name: str) -> Spec:
+        return self._specs[name]
+
+    def __len__(self) -> int:
+        return len(self._params)
+
+    def names(self) -> list[str]:
+        return [p.name for p in self._params]
+
+    def get(self, name: str) -> Parameter | None:
+        i = self._index.get(name, -1)
+        return self._params[i] if i >= 0 else None
+
+    def by_index(self, index: int) -> Parameter | None:
+        return self._params[index] if 0 <= index < len(self._params) else None
+
+    def index_of(self, name: str) -> int:
+        return self._index.get(name, -1)
+
+    def __getitem__(self, name: str) -> float:
+        return self.values[name]
+
+    def set(self, name: str, value: float) -> Outcome:
+        """Range- and kind-checked; NaN/inf refused; int32 values must be whole numbers."""
+        i = self._index.get(name, -1)
+        if i < 0:
+            return Outcome(Result.DENIED, f"Unknown parameter {name}"[:50])
+        p = self._params[i]
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            return Outcome(Result.DENIED, f"{name}: not a number")
+        if not math.isfinite(v):
+            return Outcome(Result.DENIED, f"{name}: value must be finite")
+        if p.kind == "int32" and v != round(v):
+            return Outcome(Result.DENIED, f"{name}: integer expected")
+        if not p.minimum <= v <= p.maximum:
+            return Outcome(Result.DENIED, f"{name}: {v:g} outside [{p.minimum:g}, {p.maximum:g}]"[:50])
+        p.value = v
+        self.values[name] = v
+        if self._apply is not None:
+            self._apply(name, v)
+        return ACCEPTED
