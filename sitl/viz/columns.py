@@ -22,18 +22,41 @@ import rerun as rr
 DURATION_NS = pa.duration("ns")
 
 
-def arrow(values: Any, arrow_type: pa.DataType) -> pa.Array:
-    """A primitive Arrow array holding a *copy* of `values`.
+_NUMPY_TYPES: dict[pa.DataType, Any] = {}
 
-    Always a copy: `pa.array(ndarray)` is zero-copy, and the SDK encodes chunks later, on its own
-    threads, while the recorder's buffers are being refilled (tests/test_viz.py caught exactly
-    that: contiguous buffer slices logged with the next batch's values)."""
-    flat = np.array(values, dtype=arrow_type.to_pandas_dtype(), copy=True, order="C").reshape(-1)
+
+def arrow(values: Any, arrow_type: pa.DataType, *, owned: bool = False) -> pa.Array:
+    """A primitive Arrow array of `values`: a copy unless `owned`.
+
+    A copy by default: `pa.array(ndarray)` is zero-copy, and the SDK encodes chunks later, on its
+    own threads, while the recorder's buffers are being refilled (tests/test_viz.py caught exactly
+    that: contiguous buffer slices logged with the next batch's values). `owned=True` says
+    `values` is a temporary nobody writes to again (the result of arithmetic, a fancy-indexed
+    gather): it is wrapped as it is when already contiguous and of the right type, which saves
+    a copy per column of every batch."""
+    dtype = _NUMPY_TYPES.get(arrow_type)
+    if dtype is None:
+        dtype = _NUMPY_TYPES[arrow_type] = np.dtype(arrow_type.to_pandas_dtype())
+    if owned:
+        flat = np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+    else:
+        flat = np.array(values, dtype=dtype, copy=True, order="C").reshape(-1)
     return pa.array(flat, type=arrow_type)
 
 
+_OFFSETS: dict[tuple[int, int], pa.Array] = {}
+
+
 def _offsets(rows: int, per_row: int) -> pa.Array:
-    return arrow(np.arange(0, rows * per_row + 1, per_row, dtype=np.int32), pa.int32())
+    """List offsets 0, k, 2k, …: the same few (a full batch, its decimated rows) every batch, so
+    they are built once and shared (Arrow arrays are immutable)."""
+    key = (rows, per_row)
+    found = _OFFSETS.get(key)
+    if found is None:
+        found = arrow(np.arange(0, rows * per_row + 1, per_row, dtype=np.int32), pa.int32(), owned=True)
+        if len(_OFFSETS) < 256:  # bounded: partial batches come in many lengths
+            _OFFSETS[key] = found
+    return found
 
 
 class IndexColumn:
@@ -48,7 +71,7 @@ class IndexColumn:
     @classmethod
     def duration_us(cls, name: str, time_us: np.ndarray) -> IndexColumn:
         """A duration timeline from integer µs (exact: stored as integer ns)."""
-        values = arrow(np.asarray(time_us, dtype=np.int64) * 1000, pa.int64())
+        values = arrow(np.asarray(time_us, dtype=np.int64) * 1000, pa.int64(), owned=True)  # a product: new
         return cls(name, values.view(DURATION_NS))
 
     @classmethod
@@ -97,32 +120,42 @@ class Component:
                 return cls(col)
         raise KeyError(component)
 
-    def items(self, values: Any) -> pa.Array:
+    def items(self, values: Any, *, owned: bool = False) -> pa.Array:
         """Arrow items from numpy data: (M,) for scalars, colours, …; (M, k) for fixed-size
-        vectors (translations, quaternions, 3D points); strings for text."""
+        vectors (translations, quaternions, 3D points); strings for text. `owned`: see `arrow`."""
         t = self.item_type
         if pa.types.is_fixed_size_list(t):
-            return pa.FixedSizeListArray.from_arrays(arrow(values, t.value_type), type=t)
+            return pa.FixedSizeListArray.from_arrays(arrow(values, t.value_type, owned=owned), type=t)
         if pa.types.is_string(t) or pa.types.is_large_string(t):
             return pa.array([str(v) for v in values], type=t)
-        return arrow(values, t)
+        return arrow(values, t, owned=owned)
 
-    def column(self, values: Any, per_row: int = 1) -> Column:
-        """Rows of `per_row` items each (k scalars, R rotor colours, one translation …)."""
-        items = self.items(values)
+    def column(self, values: Any, per_row: int = 1, *, owned: bool = False) -> Column:
+        """Rows of `per_row` items each (k scalars, R rotor colours, one translation …).
+        `owned=True` for a temporary array the caller never writes again (no copy; see `arrow`)."""
+        items = self.items(values, owned=owned)
         rows = len(items) // per_row
         return Column(self.descriptor, pa.ListArray.from_arrays(_offsets(rows, per_row), items, type=self.list_type))
 
     def strips(self, rows: Sequence[np.ndarray]) -> Column:
         """A `LineStrip3D` column: one strip per row, each an (M_i, 3) array of points."""
+        lengths = np.array([len(r) for r in rows], dtype=np.int32)
+        flat = (
+            np.concatenate([np.asarray(r, dtype=np.float32).reshape(-1, 3) for r in rows]) if rows else np.zeros((0, 3))
+        )
+        return self.strips_flat(flat, lengths)
+
+    def strips_flat(self, points: np.ndarray, lengths: np.ndarray) -> Column:
+        """The same from every strip's points one after the other ((sum of lengths, 3)) and the
+        strips' lengths: what a recorder gathers in one indexing operation, without a Python
+        loop over strips."""
         strip_type = self.item_type  # list<fixed_size_list<float32, 3>>
         point_type = strip_type.value_type
-        lengths = np.array([len(r) for r in rows], dtype=np.int32)
-        point_offsets = np.concatenate(([0], np.cumsum(lengths))).astype(np.int32)
-        flat = np.concatenate([np.asarray(r, dtype=np.float32).reshape(-1) for r in rows]) if rows else np.zeros(0)
-        points = pa.FixedSizeListArray.from_arrays(arrow(flat, point_type.value_type), type=point_type)
-        strips = pa.ListArray.from_arrays(arrow(point_offsets, pa.int32()), points, type=strip_type)
-        return Column(self.descriptor, pa.ListArray.from_arrays(_offsets(len(rows), 1), strips, type=self.list_type))
+        point_offsets = np.zeros(len(lengths) + 1, dtype=np.int32)
+        np.cumsum(lengths, out=point_offsets[1:])
+        pts = pa.FixedSizeListArray.from_arrays(arrow(points, point_type.value_type), type=point_type)
+        strips = pa.ListArray.from_arrays(arrow(point_offsets, pa.int32(), owned=True), pts, type=strip_type)
+        return Column(self.descriptor, pa.ListArray.from_arrays(_offsets(len(lengths), 1), strips, type=self.list_type))
 
 
 # The components a flight recorder sends every batch, sampled once at import.

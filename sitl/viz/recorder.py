@@ -95,8 +95,7 @@ def _rgba(rgb: tuple[int, int, int], alpha: int = 255) -> int:
     return (rgb[0] << 24) | (rgb[1] << 16) | (rgb[2] << 8) | alpha
 
 
-def rotor_colors(fraction: np.ndarray) -> np.ndarray:
-    """RGBA (uint32) for rotor speed / maximum speed in [0, 1]: grey (stopped) → yellow → red."""
+def _rotor_colors_exact(fraction: np.ndarray) -> np.ndarray:
     f = np.clip(np.nan_to_num(fraction), 0.0, 1.0)
     grey, yellow, red = np.array([150.0, 150.0, 150.0]), np.array([255.0, 210.0, 0.0]), np.array([230.0, 30.0, 30.0])
     lo = f[..., None] < 0.5
@@ -105,6 +104,19 @@ def rotor_colors(fraction: np.ndarray) -> np.ndarray:
     u = np.where(f < 0.5, f * 2.0, f * 2.0 - 1.0)[..., None]
     rgb = np.rint(a + (b - a) * u).astype(np.uint32)
     return (rgb[..., 0] << 24) | (rgb[..., 1] << 16) | (rgb[..., 2] << 8) | np.uint32(230)
+
+
+_COLOR_LEVELS = 1024
+_COLOR_TABLE = _rotor_colors_exact(np.linspace(0.0, 1.0, _COLOR_LEVELS + 1))
+
+
+def rotor_colors(fraction: np.ndarray) -> np.ndarray:
+    """RGBA (uint32) for rotor speed / maximum speed in [0, 1]: grey (stopped) → yellow → red.
+
+    A lookup in 1025 precomputed colours (the fraction to 1/1024, a colour channel within 1 of
+    the exact blend): a tenth of the cost of blending every disc of every batch."""
+    f = np.nan_to_num(np.asarray(fraction, dtype=float), nan=0.0, posinf=1.0, neginf=0.0)
+    return _COLOR_TABLE[np.rint(np.clip(f, 0.0, 1.0) * _COLOR_LEVELS).astype(np.intp)]
 
 
 def _disc_rotation(axis: np.ndarray) -> list[float]:
@@ -159,6 +171,7 @@ class FlightRecorder:
         trail_point_s: float = 0.1,
         trail_row_s: float = 0.2,
         visual_hz: float = 50.0,
+        imu_hz: float | None = None,
         armed: Callable[[], Any] | None = None,
         legend_with_vehicle: bool | None = None,
         attach: bool = True,
@@ -204,6 +217,10 @@ class FlightRecorder:
         self._speed_max = float(vehicle.rotor.speed_max)
         self._has_battery = vehicle.battery is not None
         self._visual_us = max(self.dt_us, round(1e6 / visual_hz))
+        if imu_hz is not None and not imu_hz > 0:
+            raise ValueError(f"imu_hz must be > 0 (or None: every sample), got {imu_hz!r}")
+        # IMU decimation (opt-in): the first sample of each period of 1/imu_hz; 1 µs = all of them
+        self._imu_period_us = 1 if imu_hz is None else max(1, round(1e6 / imu_hz))
         self._trail_point_us = max(self.dt_us, round(trail_point_s * 1e6))
         self._trail_row_us = max(self.dt_us, round(trail_row_s * 1e6))
         self._trail_len = max(2, round(trail_s * 1e6 / self._trail_point_us))
@@ -278,10 +295,24 @@ class FlightRecorder:
         self._prev_landed = np.array(sim.state.landed, dtype=bool)
         self._prev_armed = np.zeros(self.count, dtype=bool) if self._armed_fn is None else self._poll_armed()
         self._visual_bucket = -1
+        self._imu_bucket = -1
+        # read-only views of the simulation's live output and command buffers (allocated once
+        # per Simulation): looked up here, not per step
+        self._sim_out = sim.output_array
+        self._sim_act = sim.actuators
         self._trail_bucket = -1
         self._trail_row_bucket = -1
         self._trail_pts = np.zeros((self._trail_len, self.count, 3), dtype=np.float32)
         self._trail_n = 0  # points in the ring (≤ trail_len), newest last
+
+    def _armed_now(self) -> Any:
+        """The armed flag for this step's row: the callable's bool as it is (the common case, a
+        VehicleServer's flag: no array built per step), else (N,) bools."""
+        try:
+            value = self._armed_fn() if self._armed_fn is not None else False
+        except Exception:
+            return False
+        return value if type(value) is bool else self._poll_armed()
 
     def _poll_armed(self) -> np.ndarray:
         try:
@@ -440,9 +471,10 @@ class FlightRecorder:
     def step(self, world: Any) -> None:
         """The observer (called by `World.step`): record the world's new instant.
 
-        The hot path: a handful of small copies into preallocated rows (through views made once,
-        which is twice as fast as indexing the buffers), nothing allocated, no Rerun call unless
-        a batch is due."""
+        The hot path, measured per line: four small copies into preallocated rows through views
+        made once (half the cost of `buffer[k] = x`), the simulation's buffers read through views
+        looked up at set-up, each sensor only when it delivered a sample, nothing allocated, and
+        no Rerun call unless a batch is due (`tools/bench_viz.py` measures the whole)."""
         sim = world.sim
         t = sim.time_us
         if t <= self._last_t:
@@ -458,34 +490,38 @@ class FlightRecorder:
         state = sim.state
         row_state, row_out, row_act, row_landed = self._rows[k]
         row_state[...] = state.array
-        row_out[...] = sim._out
-        row_act[...] = sim._actuators
+        row_out[...] = self._sim_out
+        row_act[...] = self._sim_act
         row_landed[...] = state.landed
         if self._armed_fn is not None:
-            self._armed[k] = self._poll_armed()
+            self._armed[k] = self._armed_now()
         if self._has_setpoint:
             self._setpoint_buf[k] = self._setpoint
         r = world.readings
-        if r.imu and (s := r.imu[0]) is not None:
+        imu = r.imu
+        if imu and (s := imu[0]) is not None and (b := t // self._imu_period_us) != self._imu_bucket:
+            self._imu_bucket = b
             j = self._ki
             self._imu_row[j] = k  # samples come due at the step's time
             accel, gyro = self._imu_rows[j]
             accel[...] = s.accel
             gyro[...] = s.gyro
             self._ki = j + 1
-        if r.baro and (s := r.baro[0]) is not None:
+        baro = r.baro
+        if baro and (s := baro[0]) is not None:
             j = self._kb
-            self._baro_row[j] = k  # samples come due at the step's time
+            self._baro_row[j] = k
             self._baro[j] = s.pressure_altitude_m
             self._kb = j + 1
-        if r.mag and (s := r.mag[0]) is not None:
+        mag = r.mag
+        if mag and (s := mag[0]) is not None:
             j = self._km
-            self._mag_row[j] = k  # samples come due at the step's time
+            self._mag_row[j] = k
             self._mag[j] = s.field
             self._km = j + 1
         if (s := r.gps) is not None:
             j = self._kg
-            self._gps_row[j] = k  # samples come due at the step's time
+            self._gps_row[j] = k
             self._gps_ned[j] = s.position_ned
             self._gps_alt[j] = s.alt_msl_m
             self._gps_vel[j] = s.velocity_ned
@@ -562,17 +598,17 @@ class FlightRecorder:
             pos = S[:, i, L.POSITION : L.POSITION + 3]
             q = S[:, i, L.ATTITUDE : L.ATTITUDE + 4]
             send(
-                f"world/{v}", times, [C.TRANSLATION.column(pos), C.QUATERNION.column(q[:, [1, 2, 3, 0]])]
-            )  # wxyz → xyzw
-            send(f"plots/attitude/{v}", times, [C.SCALARS.column(quaternion_to_euler(q) * deg, 3)])
+                f"world/{v}", times, [C.TRANSLATION.column(pos), C.QUATERNION.column(q[:, [1, 2, 3, 0]], owned=True)]
+            )  # wxyz → xyzw (a gather: a new array)
+            send(f"plots/attitude/{v}", times, [C.SCALARS.column(quaternion_to_euler(q) * deg, 3, owned=True)])
             send(
                 f"plots/body_rate/{v}/truth",
                 times,
-                [C.SCALARS.column(S[:, i, L.BODY_RATE : L.BODY_RATE + 3] * deg, 3)],
+                [C.SCALARS.column(S[:, i, L.BODY_RATE : L.BODY_RATE + 3] * deg, 3, owned=True)],
             )
             send(f"plots/position/{v}/truth", times, [C.SCALARS.column(pos, 3)])
             send(f"plots/velocity/{v}/truth", times, [C.SCALARS.column(S[:, i, L.VELOCITY : L.VELOCITY + 3], 3)])
-            send(f"plots/altitude/{v}/truth", times, [C.SCALARS.column(-pos[:, 2], 1)])
+            send(f"plots/altitude/{v}/truth", times, [C.SCALARS.column(-pos[:, 2], 1, owned=True)])
             omega = S[:, i, L.ROTOR_SPEED : L.ROTOR_SPEED + R]
             send(f"plots/rotor_speed/{v}", times, [C.SCALARS.column(omega, R)])
             send(f"plots/actuators/{v}", times, [C.SCALARS.column(self._act[:n, i], ch)])
@@ -583,7 +619,7 @@ class FlightRecorder:
                 send(
                     f"world/{v}/rotors",
                     vis_times,
-                    [C.ELLIPSOID_COLORS.column(rotor_colors(omega[vis] / self._speed_max), R)],
+                    [C.ELLIPSOID_COLORS.column(rotor_colors(omega[vis] / self._speed_max), R, owned=True)],
                 )
             if self._has_setpoint:
                 sp = self._setpoint_buf[:n, i]
@@ -633,23 +669,25 @@ class FlightRecorder:
 
     def _send_trail(self, t: np.ndarray, seq: np.ndarray, S: np.ndarray, pts: np.ndarray, rows: np.ndarray) -> None:
         """Trail rows: the ring of past points (every `trail_point_s`) up to each row, then the
-        row's own position."""
+        row's own position. Gathered for all rows at once (one index array), not row by row."""
         L_ = self._trail_len
         old = self._trail_pts[L_ - self._trail_n :] if self._trail_n else self._trail_pts[:0]
         new = S[pts][:, :, L.POSITION : L.POSITION + 3].astype(np.float32)
         allpts = np.concatenate([old, new]) if len(new) else old
         n_old = len(old)
         if len(rows):
-            strips: list[list[np.ndarray]] = [[] for _ in self.names]
-            for j in rows:
-                upto = n_old + int(np.searchsorted(pts, j, side="right"))
-                lo = max(0, upto - L_)
-                for i in range(self.count):
-                    here = S[j, i, L.POSITION : L.POSITION + 3].astype(np.float32)[None, :]
-                    strips[i].append(np.concatenate([allpts[lo:upto, i], here]))
+            upto = n_old + np.searchsorted(pts, rows, side="right")  # ring points before each row
+            lo = np.maximum(0, upto - L_)
+            lengths = (upto - lo + 1).astype(np.int32)  # + the row's own position
+            ends = np.cumsum(lengths)
+            starts = ends - lengths
+            index = np.arange(int(ends[-1])) - np.repeat(starts - lo, lengths)
+            index[ends - 1] = len(allpts) + np.arange(len(rows))  # the row's position, last
+            here = S[rows][:, :, L.POSITION : L.POSITION + 3].astype(np.float32)
+            points = np.concatenate([allpts, here])[index]  # (total, N, 3)
             times = self._times(t[rows], seq[rows])
             for i, v in enumerate(self.names):
-                self._send(f"world/trails/{v}", times, [C.STRIPS.strips(strips[i])])
+                self._send(f"world/trails/{v}", times, [C.STRIPS.strips_flat(points[:, i], lengths)])
         keep = allpts[-L_:]
         self._trail_n = len(keep)
         if len(keep):
@@ -666,7 +704,7 @@ class FlightRecorder:
         for i, v in enumerate(self.names):
             if imu_times:
                 send(f"plots/accel/{v}/imu", imu_times, [C.SCALARS.column(self._accel[:ki, i], 3)])
-                send(f"plots/body_rate/{v}/imu", imu_times, [C.SCALARS.column(self._gyro[:ki, i] * deg, 3)])
+                send(f"plots/body_rate/{v}/imu", imu_times, [C.SCALARS.column(self._gyro[:ki, i] * deg, 3, owned=True)])
             if baro_times:
                 send(f"plots/altitude/{v}/baro", baro_times, [C.SCALARS.column(self._baro[:kb, i] - self._home_alt, 1)])
             if mag_times:
