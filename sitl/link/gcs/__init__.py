@@ -1,1 +1,11 @@
-"""Ground-station MAVLink micro-services of the standalone vehicle (checklist: mavlink-vehicle-checklist.md)."""
+"""Ground-station MAVLink micro-services of the standalone vehicle (checklist: mavlink-vehicle-checklist.md).
+
+One file per service (identity, commands, parameters, missions, telemetry, services), a
+`VehicleSnapshot` of what telemetry reports, and `GcsVehicle`, which the runner drives:
+`add_link`, `handle(msg, link_id, time_us)`, `tick(time_us, snapshot)`.
+"""
+
+from .snapshot import GpsSolution, VehicleSnapshot
+from .vehicle import GcsVehicle
+
+__all__ = ["GcsVehicle", "GpsSolution", "VehicleSnapshot"]
