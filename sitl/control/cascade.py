@@ -52,14 +52,14 @@ G_RATE_MAX_RP, G_RATE_MAX_YAW, G_RATE_INT_LIM, G_DTERM_CUTOFF = 16, 17, 18, 19
 G_XY_P, G_Z_P = 20, 21
 G_XY_VEL_P, G_XY_VEL_I, G_XY_VEL_D, G_Z_VEL_P, G_Z_VEL_I, G_Z_VEL_D = 22, 23, 24, 25, 26, 27
 G_VEL_INT_LIM, G_ACC_XY, G_ACC_Z, G_TILT_MAX, G_THR_MIN, G_THR_MAX, G_VEL_D_CUTOFF = 28, 29, 30, 31, 32, 33, 34
-G_MOTOR_LEAD = 35
-G_SIZE = 36
+G_MOTOR_LEAD, G_DRAG_FF = 35, 36
+G_SIZE = 37
 
 # vehicle columns
 V_MASS, V_GRAVITY, V_INERTIA, V_KF = 0, 1, 2, 11
 V_CURVE, V_SCALE, V_OFFSET, V_EXPO, V_SPEED_MIN, V_SPEED_MAX = 12, 13, 14, 15, 16, 17
-V_THRUST_MIN, V_THRUST_MAX, V_FORCE_MAX, V_TAU = 18, 19, 20, 21
-V_SIZE = 22
+V_THRUST_MIN, V_THRUST_MAX, V_FORCE_MAX, V_TAU, V_DRAG_XY, V_DRAG_Z = 18, 19, 20, 21, 22, 23
+V_SIZE = 24
 R_ALLOC, R_CHANNEL, R_SIZE = 0, 6, 7
 
 # controller state columns
@@ -93,6 +93,10 @@ def vehicle_row(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray]:
     alloc = vehicle.allocation()
     v[V_FORCE_MAX] = vehicle.max_thrust()
     v[V_TAU] = vehicle.rotor.time_constant_up
+    # linear rotor drag at hover speed, m/s² per m/s (the aero model's −Ω diag(k_d, k_d, k_z) v per rotor)
+    omega = float(np.sum(vehicle.hover_speeds()))
+    v[V_DRAG_XY] = omega * vehicle.aero.rotor_drag / vehicle.mass
+    v[V_DRAG_Z] = omega * vehicle.aero.inflow_drag / vehicle.mass
     rotors = np.zeros((vehicle.rotor_count, R_SIZE))
     rotors[:, R_ALLOC : R_ALLOC + 6] = alloc
     rotors[:, R_CHANNEL] = [r.channel for r in vehicle.mixer.rotors]
@@ -199,6 +203,12 @@ def cascade(
             freeze_z,
             acc_sp,
         )
+        # rotor-drag feed-forward at the velocity setpoint (Faessler, Franchi & Scaramuzza, RA-L 2018):
+        # without it the integrator has to learn the drag of every cruise speed and unlearn it on arrival
+        drag = g[G_DRAG_FF]
+        acc_sp[0] += drag * v[V_DRAG_XY] * vel_sp[0]
+        acc_sp[1] += drag * v[V_DRAG_XY] * vel_sp[1]
+        acc_sp[2] += drag * v[V_DRAG_Z] * vel_sp[2]
         mass = v[V_MASS]
         f_max = v[V_FORCE_MAX] / mass
         force_flags = acceleration_to_specific_force(

@@ -60,6 +60,8 @@ SPECS: tuple[Spec, ...] = (
          column=C.G_DTERM_CUTOFF),
     Spec("MC_MOTOR_LEAD", 1.0, 0.0, 1.5, "", "motor-lag inversion: ask τ·Ω̇ ahead, τ = vehicle's time constant (own)",
          column=C.G_MOTOR_LEAD),
+    Spec("MPC_DRAG_FF", 1.0, 0.0, 2.0, "", "rotor-drag feed-forward, fraction of the vehicle model's drag (own)",
+         column=C.G_DRAG_FF),
     # attitude loop
     Spec("MC_ROLL_P", 6.0, 0.0, 30.0, "1/s", "roll attitude P: rad/s per rad", column=C.G_ROLL_P),
     Spec("MC_PITCH_P", 6.0, 0.0, 30.0, "1/s", "pitch attitude P: rad/s per rad", column=C.G_PITCH_P),

@@ -1,0 +1,264 @@
+"""Estimators: what the stack flies on, from truth or from the simulated sensors.
+
+`TruthEstimator` reads vehicle i's row of `World.last_truth` (a perfect navigation solution,
+the default). `SensorEstimator` is a small complementary filter over the simulated IMU, mag,
+baro and GPS — EKF-lite, enough to fly: Mahony's explicit complementary filter for attitude
+and gyro bias (Mahony, Hamel & Pflimlin, IEEE TAC 2008; accelerometer for tilt, magnetometer
+for heading only), and a strapdown position/velocity prediction corrected by GPS (against the
+state at the GPS measurement time, undoing its delay line as PX4's EKF2 does) and by the
+barometer for height (PX4's default height reference), with an accelerometer-bias state.
+Both implement `update(world) -> Estimate`; `make_estimator(kind, world, index)` picks one.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+import numpy as np
+
+from sitl.control.interface import Estimate
+from sitl.env.geodesy import ned_to_geodetic
+from sitl.world import World
+
+
+class Estimator(Protocol):
+    def update(self, world: World) -> Estimate: ...
+
+
+class TruthEstimator:
+    """Vehicle `index`'s true state; `landed` is the core's ground-contact flag."""
+
+    def __init__(self, world: World, index: int = 0) -> None:
+        if not 0 <= index < world.count:
+            raise ValueError(f"no vehicle {index} in a world of {world.count}")
+        self.index = index
+
+    def update(self, world: World) -> Estimate:
+        t, i = world.last_truth, self.index
+        return Estimate(
+            time_us=int(t.time_us),
+            position=t.position[i].copy(),
+            velocity=t.velocity[i].copy(),
+            attitude=t.attitude[i].copy(),
+            body_rate=t.body_rate[i].copy(),
+            valid=True,
+            landed=bool(world.sim.state.landed[i]),
+        )
+
+
+def _qmul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+def _rotation(q: tuple[float, ...]) -> np.ndarray:
+    w, x, y, z = q
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _euler_to_quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+
+
+class SensorEstimator:
+    """Complementary filter over vehicle `index`'s IMU 0, mag 0, baro 0 and GPS.
+
+    Valid once the gyro bias has been averaged at rest (0.4 s) and the GPS has a 3D fix. Height
+    is baro relative to the ground under the vehicle at start (the map's ground height,
+    `Truth.ground_down`, standing in for a terrain database). `landed` is the ground-contact
+    switch (the core's contact flag), as a landing-gear switch would report it."""
+
+    ACC_GAIN = 0.3  # rad/s per unit vector error: tilt from gravity
+    MAG_GAIN = 0.3  # rad/s per rad: heading from the magnetometer
+    BIAS_GAIN = 0.02  # gyro-bias integral
+    CALIBRATION_SAMPLES = 100
+    HISTORY = 64  # IMU steps kept to undo the GPS delay (≥ 120 ms at 250 Hz)
+
+    def __init__(self, world: World, index: int = 0) -> None:
+        if not 0 <= index < world.count:
+            raise ValueError(f"no vehicle {index} in a world of {world.count}")
+        if not world.sensors.imus or not world.sensors.mags or not world.sensors.baros or world.sensors.gps is None:
+            raise ValueError("the filter estimator needs an IMU, a magnetometer, a barometer and a GPS")
+        self.index = index
+        self.gravity = float(world.vehicle.gravity)
+        home = world.environment.home
+        lat, lon, alt = ned_to_geodetic(np.zeros(3), home)
+        field = np.asarray(world.magnetic.ned_gauss(lat, lon, alt), dtype=float).reshape(3)
+        self.declination = math.atan2(field[1], field[0])
+        self.q: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+        self.gyro_bias = np.zeros(3)
+        self.accel_bias = np.zeros(3)  # NED
+        self.p = np.zeros(3)
+        self.p[2] = float(world.last_truth.ground_down[index])
+        self.v = np.zeros(3)
+        self.rate = np.zeros(3)
+        self._samples = 0
+        self._gyro_sum = np.zeros(3)
+        self._aligned = False
+        self._gps_ok = False
+        self._baro_offset: float | None = None
+        self._last_imu_us: int | None = None
+        self._hist_t = np.full(self.HISTORY, -1, dtype=np.int64)
+        self._hist_p = np.zeros((self.HISTORY, 3))
+        self._hist_v = np.zeros((self.HISTORY, 3))
+        self._hist_i = 0
+
+    @property
+    def valid(self) -> bool:
+        return self._aligned and self._gps_ok and self._samples >= self.CALIBRATION_SAMPLES
+
+    def _align(self, accel: np.ndarray, mag: np.ndarray) -> None:
+        """Initial attitude at rest: tilt from gravity, heading from the magnetic field."""
+        fx, fy, fz = (float(a) for a in accel)
+        roll = math.atan2(-fy, -fz)
+        pitch = math.atan2(fx, math.hypot(fy, fz))
+        q0 = _euler_to_quaternion(roll, pitch, 0.0)
+        m = _rotation(q0) @ mag
+        heading = math.atan2(-m[1], m[0]) + self.declination
+        self.q = _euler_to_quaternion(roll, pitch, heading)
+        self._aligned = True
+
+    def update(self, world: World) -> Estimate:
+        i = self.index
+        r = world.readings
+        imu = r.imu[0] if r.imu else None
+        mag = r.mag[0] if r.mag else None
+        now = int(world.time_us)
+        if imu is not None:
+            gyro = np.asarray(imu.gyro[i], dtype=float)
+            accel = np.asarray(imu.accel[i], dtype=float)
+            dt = 0.004 if self._last_imu_us is None else max((imu.time_us - self._last_imu_us) * 1e-6, 1e-4)
+            self._last_imu_us = imu.time_us
+            if not self._aligned:
+                if mag is not None:
+                    self._align(accel, np.asarray(mag.field[i], dtype=float))
+            elif self._samples < self.CALIBRATION_SAMPLES:
+                self._samples += 1
+                self._gyro_sum += gyro
+                self.gyro_bias = self._gyro_sum / self._samples
+                if mag is not None:
+                    self._align(accel, np.asarray(mag.field[i], dtype=float))
+            else:
+                self._attitude(gyro, accel, None if mag is None else np.asarray(mag.field[i], dtype=float), dt)
+            self._navigate(accel, dt, now)
+            self.rate = gyro - self.gyro_bias
+        baro = r.baro[0] if r.baro else None
+        if baro is not None:
+            alt = float(baro.pressure_altitude_m[i])
+            if self._baro_offset is None:
+                self._baro_offset = alt + float(self.p[2])
+            dz = (self._baro_offset - alt) - float(self.p[2])
+            self._correct(np.array([0.0, 0.0, 0.05 * dz]), np.array([0.0, 0.0, 0.02 * dz]))
+        gps = r.gps
+        if gps is not None and int(gps.fix_type[i]) >= 3:
+            position, velocity = np.asarray(gps.position_ned[i], float), np.asarray(gps.velocity_ned[i], float)
+            self._gps(gps.measured_at_us, position, velocity)
+        return Estimate(
+            time_us=now,
+            position=self.p.copy(),
+            velocity=self.v.copy(),
+            attitude=np.array(self.q),
+            body_rate=self.rate.copy(),
+            valid=self.valid,
+            landed=bool(world.sim.state.landed[i]),
+        )
+
+    def _attitude(self, gyro: np.ndarray, accel: np.ndarray, mag: np.ndarray | None, dt: float) -> None:
+        """Mahony: ω = gyro − b + k_P ω_mes, ḃ = −k_I ω_mes, ω_mes = Σ v_meas × v_est."""
+        rot = _rotation(self.q)
+        correction = np.zeros(3)
+        norm = float(np.linalg.norm(accel))
+        if 0.5 * self.gravity < norm < 1.5 * self.gravity:
+            down_meas = -accel / norm
+            down_est = rot[2, :]  # NED down seen in the body frame
+            correction += self.ACC_GAIN * np.cross(down_meas, down_est)
+        if mag is not None:
+            m = rot @ mag
+            h = math.hypot(m[0], m[1])
+            if h > 1e-6:
+                ref = (math.cos(self.declination), math.sin(self.declination))
+                err = math.atan2(m[0] / h * ref[1] - m[1] / h * ref[0], m[0] / h * ref[0] + m[1] / h * ref[1])
+                correction += self.MAG_GAIN * err * rot[2, :]  # about world down, in the body frame
+        self.gyro_bias -= self.BIAS_GAIN * correction * dt
+        w = gyro - self.gyro_bias + correction
+        angle = float(np.linalg.norm(w)) * dt
+        if angle > 1e-12:
+            s = math.sin(angle / 2) / (angle / dt)
+            dq = (math.cos(angle / 2), w[0] * s, w[1] * s, w[2] * s)
+        else:
+            dq = (1.0, 0.5 * w[0] * dt, 0.5 * w[1] * dt, 0.5 * w[2] * dt)
+        q = _qmul(self.q, dq)
+        n = math.sqrt(sum(c * c for c in q))
+        self.q = (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+
+    def _navigate(self, accel: np.ndarray, dt: float, now: int) -> None:
+        a = _rotation(self.q) @ accel
+        a[2] += self.gravity
+        a -= self.accel_bias
+        if not self.valid:
+            a[:] = 0.0  # at rest until aligned: no drift from an unaligned strapdown
+        self.p += self.v * dt + 0.5 * a * dt * dt
+        self.v += a * dt
+        k = self._hist_i
+        self._hist_t[k] = now
+        self._hist_p[k] = self.p
+        self._hist_v[k] = self.v
+        self._hist_i = (k + 1) % self.HISTORY
+
+    def _gps(self, measured_at_us: int, position: np.ndarray, velocity: np.ndarray) -> None:
+        """Correct against the state at the measurement time; apply to the present state."""
+        if not self._gps_ok:
+            self._gps_ok = True
+            self.p[0:2] = position[0:2]
+            self.v[:] = velocity
+            self._hist_t[:] = -1
+            return
+        k = int(np.argmin(np.abs(self._hist_t - measured_at_us)))
+        if self._hist_t[k] < 0:
+            return
+        dp = position - self._hist_p[k]
+        dv = velocity - self._hist_v[k]
+        cp = np.array([0.2 * dp[0], 0.2 * dp[1], 0.0])
+        cv = np.array([0.3 * dv[0] + 0.1 * dp[0], 0.3 * dv[1] + 0.1 * dp[1], 0.2 * dv[2]])
+        self._correct(cp, cv)
+        self.accel_bias -= 0.05 * dv
+        np.clip(self.accel_bias, -1.0, 1.0, out=self.accel_bias)
+
+    def _correct(self, dp: np.ndarray, dv: np.ndarray) -> None:
+        """Shift the present state and its history alike, so a delayed measurement compared with
+        the history never counts a correction already made."""
+        self.p += dp
+        self.v += dv
+        self._hist_p += dp
+        self._hist_v += dv
+
+
+KINDS = {"truth": TruthEstimator, "filter": SensorEstimator}
+
+
+def make_estimator(kind: str, world: World, index: int = 0) -> TruthEstimator | SensorEstimator:
+    """`"truth"` (default: perfect navigation) or `"filter"` (the sensors through SensorEstimator)."""
+    if kind not in KINDS:
+        raise ValueError(f"estimator kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    return KINDS[kind](world, index)

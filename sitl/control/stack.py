@@ -1,0 +1,859 @@
+"""`FlightStack`: the built-in autopilot, the stateful shell around the compiled cascade.
+
+Each `update` (every sim step): land detector → failsafes (battery, link, offboard, estimate)
+→ the mode's guidance writes one setpoint row (target, feed-forward, yaw, speed limits) → the
+cascade (`sitl.control.cascade`) turns it into actuator commands. Requests (`arm`, `set_mode`,
+`goto`, …) answer at once with an `Outcome`; what happens later comes out as `Event`s. Time is
+only ever the sim time passed in. Behaviour follows PX4 (commander, navigator, flight tasks)
+unless a docstring says otherwise.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from sitl.control import cascade as C
+from sitl.control import mission as M
+from sitl.control.interface import (
+    ACCEPTED,
+    Battery,
+    Estimate,
+    Event,
+    LandedState,
+    MissionItem,
+    MissionState,
+    Mode,
+    Outcome,
+    Result,
+    Setpoint,
+    Severity,
+)
+from sitl.control.parameters import ParameterTable
+from sitl.env.geodesy import Home
+from sitl.vehicle import Vehicle
+
+NAN = math.nan
+MAX_ARM_TILT = math.radians(30.0)  # PX4 COM_ARM_IMU/level check analogue
+CLIMB_MARGIN = 0.3  # m: a target this far above a landed vehicle means "take off"
+GROUND_SPEED = 0.5  # m/s: a vehicle in ground contact moving slower than this is on the ground
+
+
+def _denied(reason: str) -> Outcome:
+    return Outcome(Result.DENIED, reason[:50])
+
+
+def _finite(v: Any, n: int = 3) -> bool:
+    a = np.asarray(v, dtype=float)
+    return a.shape == (n,) and bool(np.all(np.isfinite(a)))
+
+
+def hover_command_thrust(vehicle: Vehicle, u: float) -> float:
+    """Rotor thrust (N) at command u through the vehicle's command curve."""
+    c, r = vehicle.command, vehicle.rotor
+    if c.curve == "linear":
+        omega = c.offset + c.scale * u
+    else:
+        fraction = (1.0 - c.expo) * u + c.expo * u * u
+        omega = math.sqrt(r.speed_min**2 + (r.speed_max**2 - r.speed_min**2) * fraction)
+    omega = min(max(omega, r.speed_min), r.speed_max)
+    return r.thrust_coefficient * omega * omega
+
+
+class FlightStack:
+    """One vehicle's flight stack (implements `sitl.control.interface.Autopilot`).
+
+    `FlightStack(vehicle, home, params={"MIS_TAKEOFF_ALT": 5.0})`: `home` is the NED origin
+    (geodetic items convert about it) and the initial home position (NED 0)."""
+
+    def __init__(self, vehicle: Vehicle, home: Home, *, params: dict[str, float] | None = None) -> None:
+        self.vehicle = vehicle
+        self.origin = home
+        row, rotors = C.vehicle_row(vehicle)
+        self._vehicle_row = row[None, :].copy()
+        self._rotors = rotors[None, :, :].copy()
+        self._mass = vehicle.mass
+        self._hover_u = float(np.mean(vehicle.hover_commands()))
+        self._gains = np.zeros((1, C.G_SIZE))
+        self._state = np.zeros((1, C.X_SIZE))
+        self._est = np.zeros((1, C.E_SIZE))
+        self._sp = np.zeros((1, C.S_SIZE))
+        self._diag = np.zeros((1, C.D_SIZE))
+        self._out = np.zeros((1, vehicle.channel_count))
+        self._zeros = np.zeros(vehicle.channel_count)
+        self._params = ParameterTable()
+        self._params.set("MPC_THR_HOVER", round(self._hover_u, 4))
+        for name, value in (params or {}).items():
+            outcome = self._params.set(name, value)
+            if not outcome.accepted:
+                raise ValueError(outcome.reason)
+        self._params.bind(self._apply)
+        self.p = self._params.values  # name → value, read by the guidance
+        # state the link reports
+        self._armed = False
+        self._mode = Mode.POSITION
+        self._landed_state = LandedState.ON_GROUND
+        self._home = np.zeros(3)
+        self._events: list[Event] = []
+        self._now = 0
+        self._last_update: int | None = None
+        self._estimate: Estimate | None = None
+        self._battery: Battery | None = None
+        # guidance
+        self._target = np.zeros(3)
+        self._vel = np.zeros(3)  # velocity feed-forward / setpoint
+        self._acc = np.zeros(3)
+        self._yaw = NAN
+        self._yaw_rate = 0.0
+        self._speed_xy = self.p["MPC_XY_CRUISE"]
+        self._goto_speed: float | None = None
+        self._takeoff_target = np.zeros(3)
+        self._phase = ""
+        self._landing = False
+        # land detector
+        self._on_ground = True
+        self._ground_since: int | None = 0
+        self._taken_off = False
+        self._armed_at = 0
+        # mission
+        self._items: list[MissionItem] = []
+        self._first = 0
+        self._index = 0
+        self._mission_state = MissionState.NO_MISSION
+        self._item_started = False
+        self._item_reached_at: int | None = None
+        self._item_target = np.zeros(3)
+        self._climb_origin = np.zeros(2)
+        self._mission_speed: float | None = None
+        self._jumps: dict[int, int] = {}
+        # offboard and link
+        self._offboard: Setpoint | None = None
+        self._offboard_at: int | None = None
+        self._gcs_at: int | None = None
+        self._gcs_lost = False
+        self._battery_level = 0
+        self.cost_us = 0.0  # not measured here: no wall clock in the stack
+
+    # --- parameters --------------------------------------------------------------------------
+    def _apply(self, name: str, value: float) -> None:
+        spec = self._params.spec(name)
+        if spec.column >= 0:
+            self._gains[0, spec.column] = value * spec.scale
+        elif name == "MPC_THR_HOVER":
+            # a hover command other than the vehicle's own means the controller assumes another
+            # mass (as a mis-set PX4 MPC_THR_HOVER would); the Z integrator then makes up for it
+            scale = hover_command_thrust(self.vehicle, value) / hover_command_thrust(self.vehicle, self._hover_u)
+            self._vehicle_row[0, C.V_MASS] = self._mass * scale
+
+    # --- state the link reports --------------------------------------------------------------
+    @property
+    def armed(self) -> bool:
+        return self._armed
+
+    @property
+    def mode(self) -> Mode:
+        return self._mode
+
+    @property
+    def landed_state(self) -> LandedState:
+        return self._landed_state
+
+    @property
+    def home(self) -> np.ndarray:
+        return self._home.copy()
+
+    @property
+    def parameters(self) -> ParameterTable:
+        return self._params
+
+    @property
+    def mission(self) -> list[MissionItem]:
+        return list(self._items)
+
+    @property
+    def mission_current(self) -> int:
+        return self._index
+
+    @property
+    def mission_state(self) -> MissionState:
+        return self._mission_state
+
+    @property
+    def diagnostics(self) -> np.ndarray:
+        """The cascade's last internal setpoints (columns `cascade.D_*`)."""
+        return self._diag[0].copy()
+
+    def setpoint(self) -> Setpoint:
+        return Setpoint(
+            position=self._target.copy() if bool(np.all(np.isfinite(self._target))) else None,
+            velocity=self._diag[0, C.D_VEL_SP : C.D_VEL_SP + 3].copy(),
+            acceleration=self._diag[0, C.D_ACC_SP : C.D_ACC_SP + 3].copy(),
+            yaw=None if math.isnan(self._yaw) else self._yaw,
+            yaw_rate=self._yaw_rate,
+        )
+
+    def prearm_failures(self) -> list[str]:
+        e, b = self._estimate, self._battery
+        failures = []
+        if e is None:
+            failures.append("Arming denied: no estimate yet")
+        else:
+            finite = all(bool(np.all(np.isfinite(a))) for a in (e.position, e.velocity, e.attitude, e.body_rate))
+            if (not e.valid or not finite) and self.p["COM_ARM_WO_GPS"] < 1:
+                failures.append("Arming denied: no valid position estimate")
+            if finite:
+                bz = 1.0 - 2.0 * (float(e.attitude[1]) ** 2 + float(e.attitude[2]) ** 2)
+                if bz < math.cos(MAX_ARM_TILT):
+                    failures.append("Arming denied: vehicle tilted over 30 deg")
+            if not e.landed:
+                failures.append("Arming denied: vehicle not landed")
+        if b is not None and math.isfinite(b.remaining) and b.remaining < self.p["BAT_CRIT_THR"]:
+            failures.append("Arming denied: battery critically low")
+        if self._mode == Mode.MISSION and not self._mission_flyable():
+            failures.append("Arming denied: no valid mission")
+        if self._mode == Mode.OFFBOARD and not self._offboard_fresh():
+            failures.append("Arming denied: no offboard setpoints")
+        return failures
+
+    # --- requests ----------------------------------------------------------------------------
+    def arm(self, force: bool = False) -> Outcome:
+        if self._armed:
+            return ACCEPTED
+        if not force:
+            failures = self.prearm_failures()
+            if failures:
+                return _denied(failures[0])
+        self._armed = True
+        self._armed_at = self._now
+        self._taken_off = False
+        self._landing = False
+        self._state[:] = 0.0
+        self._battery_level = 0
+        if self._estimate is not None:
+            self._yaw = self._current_yaw()
+            if self._mode in (Mode.POSITION, Mode.HOLD):
+                self._target[:] = self._estimate.position
+        if self._mode == Mode.MISSION:
+            self._start_item()
+            self._mission_state = MissionState.ACTIVE
+        self._emit("armed", "Armed by " + ("force" if force else "request"))
+        return ACCEPTED
+
+    def disarm(self, force: bool = False) -> Outcome:
+        if not self._armed:
+            return ACCEPTED
+        if not force and not self._on_ground:
+            return _denied("Disarming denied: not landed")
+        self._disarm("Disarmed by request")
+        return ACCEPTED
+
+    def set_mode(self, mode: Mode) -> Outcome:
+        mode = Mode(mode)
+        if mode == Mode.TAKEOFF:
+            return self.takeoff(None)
+        if mode == Mode.MISSION:
+            return self.start_mission(None)
+        if mode == Mode.OFFBOARD:
+            if not self._offboard_fresh():
+                return _denied("Offboard denied: no setpoints streaming")
+            self._switch(Mode.OFFBOARD)
+            return ACCEPTED
+        if mode == Mode.RTL:
+            return self.return_to_launch()
+        if mode == Mode.LAND:
+            return self.land()
+        if not self._position_ok():
+            return _denied(f"{mode.value} denied: no valid position estimate")
+        self._target[:] = self._braking_point() if self._estimate is not None else self._target
+        self._goto_speed = None
+        self._switch(mode)
+        return ACCEPTED
+
+    def takeoff(self, altitude_m: float | None = None) -> Outcome:
+        if altitude_m is not None and not (math.isfinite(altitude_m) and altitude_m > 0.0):
+            return _denied("Takeoff denied: altitude must be positive")
+        if not self._armed:
+            return _denied("Takeoff denied: vehicle not armed")
+        if not self._position_ok():
+            return _denied("Takeoff denied: no valid position estimate")
+        assert self._estimate is not None
+        alt = self.p["MIS_TAKEOFF_ALT"] if altitude_m is None else float(altitude_m)
+        p = self._estimate.position
+        ground = float(p[2]) if self._on_ground else float(self._home[2])
+        self._takeoff_target[:] = (float(p[0]), float(p[1]), ground - alt)
+        self._target[:] = self._takeoff_target
+        self._switch(Mode.TAKEOFF)
+        return ACCEPTED
+
+    def land(self) -> Outcome:
+        if self._estimate is None:
+            return _denied("Land denied: no estimate")
+        self._target[:] = self._braking_point()
+        self._landing = True
+        self._switch(Mode.LAND)
+        return ACCEPTED
+
+    def return_to_launch(self) -> Outcome:
+        if not self._position_ok():
+            return _denied("RTL denied: no valid position estimate")
+        self._phase = "climb"
+        self._landing = False
+        self._target[:] = self._braking_point()
+        self._switch(Mode.RTL)
+        return ACCEPTED
+
+    def hold(self) -> Outcome:
+        return self.set_mode(Mode.HOLD)
+
+    def goto(self, position: np.ndarray, yaw: float | None = None, speed: float | None = None) -> Outcome:
+        if not _finite(position):
+            return _denied("Goto denied: position not finite")
+        if yaw is not None and not math.isfinite(yaw):
+            return _denied("Goto denied: yaw not finite")
+        if speed is not None and not math.isfinite(speed):
+            return _denied("Goto denied: speed not finite")
+        if not self._armed:
+            return _denied("Goto denied: vehicle not armed")
+        if not self._position_ok():
+            return _denied("Goto denied: no valid position estimate")
+        self._target[:] = np.asarray(position, dtype=float)
+        if yaw is not None:
+            self._yaw = float(yaw)
+        self._goto_speed = float(speed) if speed is not None and speed > 0.0 else None
+        self._switch(Mode.HOLD)
+        return ACCEPTED
+
+    def set_home(self, position: np.ndarray | None = None) -> Outcome:
+        if position is None:
+            if self._estimate is None:
+                return _denied("Set home denied: no estimate")
+            position = self._estimate.position
+        if not _finite(position):
+            return _denied("Set home denied: position not finite")
+        self._home[:] = np.asarray(position, dtype=float)
+        self._emit("text", "Home position set")
+        return ACCEPTED
+
+    def upload_mission(self, items: list[MissionItem]) -> Outcome:
+        items = [i for i in items if i.mission_type == 0]
+        reason = M.validate(items)
+        if reason is not None:
+            return _denied(reason)
+        self._items = list(items)
+        self._first = 1 if M.is_home_placeholder(self._items, self.origin, self._home) else 0
+        self._index = self._first
+        self._mission_state = MissionState.NOT_STARTED if self._mission_flyable() else MissionState.NO_MISSION
+        self._jumps = {}
+        self._item_started = False
+        if self._mode == Mode.MISSION and self._armed:
+            if self._mission_flyable():
+                self._mission_state = MissionState.ACTIVE
+                self._start_item()
+            else:
+                self._enter_hold("Mission cleared: hold")
+        return ACCEPTED
+
+    def clear_mission(self) -> Outcome:
+        self._items = []
+        self._first = self._index = 0
+        self._mission_state = MissionState.NO_MISSION
+        if self._mode == Mode.MISSION:
+            self._enter_hold("Mission cleared: hold")
+        return ACCEPTED
+
+    def start_mission(self, first: int | None = None) -> Outcome:
+        if not self._mission_flyable():
+            return _denied("Mission denied: no valid mission")
+        if not self._position_ok():
+            return _denied("Mission denied: no valid position estimate")
+        if first is not None:
+            if not 0 <= first < len(self._items):
+                return _denied(f"Mission denied: no item {first}")
+            self._index = max(first, self._first)
+        elif self._mission_state == MissionState.COMPLETE:
+            self._index = self._first
+        self._mission_speed = None
+        self._jumps = {}
+        self._switch(Mode.MISSION)
+        if self._armed:
+            self._mission_state = MissionState.ACTIVE
+            self._start_item()
+        else:
+            self._mission_state = MissionState.NOT_STARTED
+            self._item_started = False
+        return ACCEPTED
+
+    def set_mission_current(self, seq: int) -> Outcome:
+        if not 0 <= seq < len(self._items):
+            return _denied(f"No mission item {seq}")
+        self._index = max(int(seq), self._first)
+        if self._mode == Mode.MISSION and self._armed:
+            if self._mission_state == MissionState.COMPLETE:
+                self._mission_state = MissionState.ACTIVE
+            self._start_item()
+        else:
+            self._item_started = False
+        return ACCEPTED
+
+    def set_offboard_setpoint(self, setpoint: Setpoint, time_us: int) -> Outcome:
+        for name in ("position", "velocity", "acceleration"):
+            v = getattr(setpoint, name)
+            if v is not None and not _finite(v):
+                return _denied(f"Setpoint refused: {name} not finite")
+        for name in ("yaw", "yaw_rate"):
+            v = getattr(setpoint, name)
+            if v is not None and not math.isfinite(v):
+                return _denied(f"Setpoint refused: {name} not finite")
+        self._offboard = setpoint
+        self._offboard_at = int(time_us)
+        return ACCEPTED
+
+    def gcs_heartbeat(self, time_us: int) -> None:
+        self._gcs_at = int(time_us)
+        if self._gcs_lost:
+            self._gcs_lost = False
+            self._emit("text", "Connection to ground station regained", Severity.INFO)
+
+    def drain_events(self) -> list[Event]:
+        events, self._events = self._events, []
+        return events
+
+    # --- the step ----------------------------------------------------------------------------
+    def update(self, time_us: int, estimate: Estimate, battery: Battery) -> np.ndarray:
+        """Actuator commands (channel order of the mixer, [0, 1]) for this step."""
+        dt = 0.004 if self._last_update is None else (time_us - self._last_update) * 1e-6
+        dt = min(max(dt, 1e-4), 0.05)
+        self._last_update = self._now = int(time_us)
+        self._estimate, self._battery = estimate, battery
+        e = self._est[0]
+        e[0:3] = estimate.position
+        e[3:6] = estimate.velocity
+        e[6:10] = estimate.attitude
+        e[10:13] = estimate.body_rate
+        finite = bool(np.isfinite(e).all())
+        self._detect_landing(estimate, finite)
+        if self._armed:
+            self._failsafes(estimate, battery, finite)
+        if not self._armed:
+            self._set_landed_state(LandedState.ON_GROUND if self._on_ground else LandedState.IN_AIR)
+            self._state[:] = 0.0
+            return self._zeros.copy()
+        self._guide(estimate)
+        wants_air = self._wants_air(estimate)
+        flags = 0
+        if self._on_ground:
+            flags = C.FLAG_GROUNDED if wants_air else C.FLAG_IDLE
+        if not finite:
+            flags = C.FLAG_IDLE
+        self._write_setpoint(flags)
+        C.cascade(self._est, self._sp, self._gains, self._vehicle_row, self._rotors, self._state, dt, self._out,
+                  self._diag)
+        self._update_landed_state(wants_air)
+        self._auto_disarm()
+        if not self._armed:
+            return self._zeros.copy()
+        return self._out[0].copy()
+
+    # --- internals: land detector, failsafes -------------------------------------------------
+    def _detect_landing(self, e: Estimate, finite: bool) -> None:
+        """Ground contact from the estimate's `landed` and a low speed (PX4's land detector also
+        asks for low thrust; the contact flag already implies it here)."""
+        slow = finite and float(np.dot(e.velocity, e.velocity)) < GROUND_SPEED**2
+        contact = bool(e.landed) and slow
+        if contact and not self._on_ground:
+            self._on_ground = True
+            self._ground_since = self._now
+        elif not contact and self._on_ground and not e.landed:
+            self._on_ground = False
+            self._ground_since = None
+            if self._armed and not self._taken_off:
+                self._taken_off = True
+
+    def _failsafes(self, e: Estimate, b: Battery, finite: bool) -> None:
+        p, now = self.p, self._now
+        flying = not self._on_ground
+        # estimate lost in flight: land (PX4 would fall back to a descent without position)
+        if flying and (not e.valid or not finite) and self._mode != Mode.LAND:
+            self._emit("text", "Failsafe: position estimate lost, landing", Severity.CRITICAL)
+            self.land()
+        # battery
+        r = b.remaining
+        if math.isfinite(r):
+            level = 3 if r < p["BAT_EMERGEN_THR"] else 2 if r < p["BAT_CRIT_THR"] else 1 if r < p["BAT_LOW_THR"] else 0
+            if level > self._battery_level:
+                self._battery_level = level
+                if level == 1:
+                    self._emit("text", f"Low battery level ({r:.0%}): return advised", Severity.WARNING)
+                elif level == 2:
+                    self._emit("text", f"Critical battery level ({r:.0%}): returning", Severity.CRITICAL)
+                    if flying and self._mode not in (Mode.RTL, Mode.LAND):
+                        self.return_to_launch()
+                else:
+                    self._emit("text", f"Emergency battery level ({r:.0%}): landing", Severity.EMERGENCY)
+                    if flying and self._mode != Mode.LAND:
+                        self.land()
+        # ground-station link: only once a ground station was heard
+        if self._gcs_at is not None and not self._gcs_lost and now - self._gcs_at > p["COM_DL_LOSS_T"] * 1e6:
+            self._gcs_lost = True
+            action = int(p["NAV_DLL_ACT"])
+            self._emit("text", "Connection to ground station lost", Severity.CRITICAL)
+            if flying and action > 0 and self._mode not in (Mode.RTL, Mode.LAND):
+                if action == 1:
+                    self._enter_hold("Failsafe: link lost, holding")
+                elif action == 2:
+                    self._emit("text", "Failsafe: link lost, returning", Severity.CRITICAL)
+                    self.return_to_launch()
+                else:
+                    self._emit("text", "Failsafe: link lost, landing", Severity.CRITICAL)
+                    self.land()
+        # offboard setpoints stopped
+        if self._mode == Mode.OFFBOARD and not self._offboard_fresh():
+            self._enter_hold("Offboard setpoints lost: hold", Severity.WARNING)
+
+    def _auto_disarm(self) -> None:
+        p, now = self.p, self._now
+        if not self._on_ground:
+            return
+        if self._taken_off:
+            wait = p["COM_DISARM_LAND"]
+            if wait >= 0 and self._ground_since is not None and now - self._ground_since >= wait * 1e6:
+                self._disarm("Landed: auto-disarmed")
+                if self._mode == Mode.MISSION and self._mission_state == MissionState.ACTIVE:
+                    self._complete_mission()
+        else:
+            wait = p["COM_DISARM_PRFLT"]
+            if wait >= 0 and now - self._armed_at >= wait * 1e6:
+                self._disarm("No takeoff: auto-disarmed")
+
+    def _update_landed_state(self, wants_air: bool) -> None:
+        if self._on_ground:
+            state = LandedState.TAKEOFF if wants_air else LandedState.ON_GROUND
+        elif self._mode == Mode.TAKEOFF or (self._mode == Mode.MISSION and self._phase == "takeoff"):
+            state = LandedState.TAKEOFF
+        elif self._landing:
+            state = LandedState.LANDING
+        else:
+            state = LandedState.IN_AIR
+        self._set_landed_state(state)
+
+    def _set_landed_state(self, state: LandedState) -> None:
+        if state != self._landed_state:
+            self._landed_state = state
+            self._emit("landed_state", f"Landed state: {state.name.lower()}")
+
+    def _disarm(self, text: str) -> None:
+        self._armed = False
+        self._landing = False
+        self._state[:] = 0.0
+        self._emit("disarmed", text)
+        self._set_landed_state(LandedState.ON_GROUND if self._on_ground else LandedState.IN_AIR)
+
+    # --- internals: helpers ------------------------------------------------------------------
+    def _emit(self, kind: str, text: str, severity: Severity = Severity.INFO, seq: int | None = None) -> None:
+        self._events.append(Event(self._now, kind, text, severity, seq))
+
+    def _switch(self, mode: Mode) -> None:
+        if mode != Mode.MISSION and self._mission_state == MissionState.ACTIVE:
+            self._mission_state = MissionState.PAUSED
+        if mode not in (Mode.LAND, Mode.RTL, Mode.MISSION):
+            self._landing = False
+        if mode != self._mode:
+            self._mode = mode
+            self._emit("mode", f"Mode: {mode.value}")
+
+    def _enter_hold(self, text: str, severity: Severity = Severity.INFO) -> None:
+        self._target[:] = self._braking_point()
+        self._goto_speed = None
+        self._emit("text", text, severity)
+        self._switch(Mode.HOLD)
+
+    def _position_ok(self) -> bool:
+        e = self._estimate
+        return e is not None and bool(e.valid) and _finite(e.position) and _finite(e.velocity)
+
+    def _offboard_fresh(self) -> bool:
+        if self._offboard_at is None:
+            return False
+        return self._now - self._offboard_at <= self.p["COM_OF_LOSS_T"] * 1e6
+
+    def _mission_flyable(self) -> bool:
+        return len(self._items) > self._first
+
+    def _current_yaw(self) -> float:
+        assert self._estimate is not None
+        w, x, y, z = (float(a) for a in self._estimate.attitude)
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+    def _braking_point(self) -> np.ndarray:
+        """Where the vehicle can stop at MPC_ACC_HOR from its current velocity (PX4 loiter
+        entry): holding the current position instead would pull a moving vehicle back."""
+        e = self._estimate
+        if e is None:
+            return self._target.copy()
+        p, v = np.asarray(e.position, dtype=float), np.asarray(e.velocity, dtype=float)
+        if not (_finite(p) and _finite(v)):
+            return self._target.copy()
+        a = self.p["MPC_ACC_HOR"]
+        out = p.copy()
+        out[0:2] += v[0:2] * (math.hypot(v[0], v[1]) / (2.0 * a))
+        out[2] += v[2] * abs(v[2]) / (2.0 * self.p["MPC_ACC_DOWN_MAX"])
+        return out
+
+    def _descent_speed(self, down: float) -> float:
+        """PX4 land speed profile: MPC_Z_VEL_MAX_DN above MPC_LAND_ALT1, MPC_LAND_SPEED below
+        MPC_LAND_ALT2, linear between (altitude above home: there is no terrain model)."""
+        p = self.p
+        alt = float(self._home[2]) - down
+        hi, lo = p["MPC_LAND_ALT1"], p["MPC_LAND_ALT2"]
+        fast, slow = p["MPC_Z_VEL_MAX_DN"], p["MPC_LAND_SPEED"]
+        if alt <= lo or hi <= lo:
+            return slow if alt <= lo else fast
+        if alt >= hi:
+            return fast
+        return slow + (fast - slow) * (alt - lo) / (hi - lo)
+
+    # --- internals: guidance -----------------------------------------------------------------
+    def _hold_at(self, target: np.ndarray | tuple[float, float, float], speed: float | None = None) -> None:
+        self._target[:] = target
+        self._vel[:] = 0.0
+        self._acc[:] = 0.0
+        self._yaw_rate = 0.0
+        self._speed_xy = speed if speed is not None else self.p["MPC_XY_CRUISE"]
+
+    def _descend_at(self, north: float, east: float, down: float) -> None:
+        self._target[:] = (north, east, NAN)
+        self._vel[:] = (0.0, 0.0, self._descent_speed(down))
+        self._acc[:] = 0.0
+        self._yaw_rate = 0.0
+        self._speed_xy = self.p["MPC_XY_CRUISE"]
+
+    def _guide(self, e: Estimate) -> None:
+        mode = self._mode
+        if mode in (Mode.POSITION, Mode.HOLD):
+            self._hold_at(self._target.copy(), self._goto_speed)
+        elif mode == Mode.TAKEOFF:
+            self._hold_at(self._takeoff_target.copy())
+            if abs(float(e.position[2]) - self._takeoff_target[2]) < 0.1 * max(1.0, -self._takeoff_target[2]):
+                self._emit("text", "Takeoff complete")
+                self._target[:] = self._takeoff_target
+                self._switch(Mode.HOLD)
+        elif mode == Mode.LAND:
+            self._landing = True
+            self._descend_at(float(self._target[0]), float(self._target[1]), float(e.position[2]))
+        elif mode == Mode.RTL:
+            self._guide_rtl(e)
+        elif mode == Mode.MISSION:
+            self._guide_mission(e)
+        elif mode == Mode.OFFBOARD:
+            self._guide_offboard(e)
+
+    def _wants_air(self, e: Estimate) -> bool:
+        """Whether the mode asks a landed vehicle to climb (else it idles on the ground)."""
+        if self._landing:
+            return False
+        if self._mode == Mode.TAKEOFF:
+            return True
+        if self._mode == Mode.MISSION:
+            return self._mission_state == MissionState.ACTIVE
+        t = self._target
+        if math.isfinite(t[2]) and t[2] < float(e.position[2]) - CLIMB_MARGIN:
+            return True
+        return not math.isfinite(t[2]) and self._vel[2] < -0.1
+
+    def _write_setpoint(self, flags: int) -> None:
+        s = self._sp[0]
+        s[0:3] = self._target
+        s[3:6] = self._vel
+        s[6:9] = self._acc
+        s[C.S_YAW] = self._yaw
+        s[C.S_YAW_RATE] = self._yaw_rate
+        s[C.S_SPEED_XY] = self._speed_xy
+        s[C.S_SPEED_UP] = self.p["MPC_TKO_SPEED"] if self._mode == Mode.TAKEOFF else self.p["MPC_Z_VEL_MAX_UP"]
+        s[C.S_SPEED_DOWN] = self.p["MPC_Z_VEL_MAX_DN"]
+        s[C.S_FLAGS] = flags
+
+    def _guide_rtl(self, e: Estimate) -> None:
+        """PX4 RTL: climb to RTL_RETURN_ALT (if lower), fly home at that altitude, descend, land."""
+        p, h = e.position, self._home
+        safe = float(h[2]) - self.p["RTL_RETURN_ALT"]
+        if self._phase == "climb":
+            self._target[2] = min(float(self._target[2]), safe)
+            self._hold_at(self._target.copy())
+            if float(p[2]) <= safe + self.p["NAV_MC_ALT_RAD"] or self._target[2] >= float(p[2]) - 0.5:
+                self._phase = "return"
+                self._target[:] = (float(h[0]), float(h[1]), min(float(p[2]), safe))
+        if self._phase == "return":
+            self._hold_at((float(h[0]), float(h[1]), float(self._target[2])))
+            if math.hypot(float(p[0] - h[0]), float(p[1] - h[1])) < self.p["NAV_ACC_RAD"] and float(
+                np.hypot(e.velocity[0], e.velocity[1])
+            ) < 1.0:
+                self._phase = "land"
+                self._emit("text", "RTL: landing at home")
+        if self._phase == "land":
+            self._landing = True
+            self._descend_at(float(h[0]), float(h[1]), float(p[2]))
+
+    def _guide_offboard(self, e: Estimate) -> None:
+        sp = self._offboard
+        assert sp is not None
+        self._speed_xy = self.p["MPC_XY_VEL_MAX"]
+        self._acc[:] = sp.acceleration if sp.acceleration is not None else 0.0
+        if sp.position is not None:
+            self._target[:] = sp.position
+            self._vel[:] = sp.velocity if sp.velocity is not None else 0.0
+        elif sp.velocity is not None:
+            self._target[:] = NAN
+            self._vel[:] = sp.velocity
+        elif sp.acceleration is not None:
+            # acceleration only: no velocity feedback (NaN velocity setpoint means "none")
+            self._target[:] = NAN
+            self._vel[:] = self._est[0, 3:6]
+        if sp.yaw is not None:
+            self._yaw = sp.yaw
+            self._yaw_rate = 0.0
+        elif sp.yaw_rate is not None:
+            self._yaw = self._current_yaw() + sp.yaw_rate * 0.004
+            self._yaw_rate = sp.yaw_rate
+
+    # --- internals: mission ------------------------------------------------------------------
+    def _item(self) -> MissionItem:
+        return self._items[self._index]
+
+    def _start_item(self) -> None:
+        """Begin the current item: resolve its target (here where it gives none)."""
+        self._item_started = True
+        self._item_reached_at = None
+        self._phase = ""
+        if self._index >= len(self._items):
+            return
+        item = self._item()
+        e = self._estimate
+        here = np.asarray(e.position, dtype=float) if e is not None else np.zeros(3)
+        if item.command in M.POSITION_COMMANDS:
+            n, east, d = M.target(item, self.origin, self._home)
+            self._item_target[:] = (
+                n if math.isfinite(n) else here[0],
+                east if math.isfinite(east) else here[1],
+                d if math.isfinite(d) else here[2],
+            )
+            if item.command == M.NAV_TAKEOFF:
+                self._phase = "takeoff"
+                self._item_target[0:2] = here[0:2]
+            elif self._on_ground and item.command != M.NAV_LAND:
+                self._phase = "climb"  # PX4 climbs vertically before the first waypoint
+                self._climb_origin[:] = here[0:2]
+            if item.command == M.NAV_LAND:
+                self._phase = "approach"
+            yaw = item.param4
+            if item.command in (M.NAV_WAYPOINT, M.NAV_LAND, M.NAV_TAKEOFF) and math.isfinite(yaw):
+                self._yaw = math.radians(yaw)
+
+    def _reached(self) -> None:
+        item = self._item()
+        self._emit("mission_item_reached", f"Reached mission item {item.seq}", seq=item.seq)
+
+    def _advance(self) -> None:
+        if self._index + 1 >= len(self._items):
+            self._complete_mission()
+            return
+        self._index += 1
+        self._start_item()
+
+    def _complete_mission(self) -> None:
+        self._mission_state = MissionState.COMPLETE
+        self._emit("text", "Mission finished")
+        last = self._items[self._index] if self._index < len(self._items) else None
+        if last is not None and last.command == M.NAV_LAND:
+            return
+        if self._armed and not self._on_ground:
+            self._target[:] = self._item_target
+            self._goto_speed = None
+            self._switch(Mode.HOLD)
+
+    def _guide_mission(self, e: Estimate) -> None:
+        if self._mission_state != MissionState.ACTIVE:
+            self._hold_at(self._item_target.copy() if self._mission_state == MissionState.COMPLETE else self._target)
+            return
+        if not self._item_started:
+            self._start_item()
+        for _ in range(len(self._items) + 1):  # DO items complete at once, several per step
+            item = self._item()
+            cmd = item.command
+            if cmd in M.POSITION_COMMANDS:
+                self._fly_item(e, item)
+                return
+            if cmd == M.NAV_RETURN_TO_LAUNCH:
+                self._reached()
+                self._mission_state = MissionState.COMPLETE
+                self._emit("text", "Mission finished: returning")
+                self.return_to_launch()
+                self._guide_rtl(e)
+                return
+            # airspeed (0) or ground speed (1): a multicopter flies ground speed either way
+            speed = item.param2
+            if cmd == M.DO_CHANGE_SPEED and math.isfinite(speed) and speed > 0 and int(item.param1) in (0, 1):
+                self._mission_speed = float(item.param2)
+            self._reached()
+            if cmd == M.DO_JUMP:
+                left = self._jumps.get(item.seq, int(item.param2))
+                if left != 0:
+                    self._jumps[item.seq] = left - 1 if left > 0 else left
+                    self._index = max(int(item.param1), self._first)
+                    self._start_item()
+                    continue
+            before = self._mission_state
+            self._advance()
+            if self._mission_state != before:
+                self._guide(e)
+                return
+        self._hold_at(self._target.copy())
+
+    def _fly_item(self, e: Estimate, item: MissionItem) -> None:
+        p = self.p
+        pos = e.position
+        tgt = self._item_target
+        speed = self._mission_speed or p["MPC_XY_CRUISE"]
+        if self._phase in ("takeoff", "climb"):
+            self._hold_at((float(tgt[0] if self._phase == "takeoff" else pos[0]),
+                           float(tgt[1] if self._phase == "takeoff" else pos[1]), float(tgt[2])), speed)
+            if self._phase == "climb":
+                self._target[0:2] = self._climb_origin
+            if float(pos[2]) <= tgt[2] + p["NAV_MC_ALT_RAD"]:
+                if self._phase == "takeoff":
+                    self._reached()
+                    self._phase = ""
+                    self._advance()
+                    return
+                self._phase = ""
+            return
+        if item.command == M.NAV_LAND:
+            if self._phase == "approach":
+                self._hold_at((float(tgt[0]), float(tgt[1]), float(pos[2])), speed)
+                if math.hypot(float(pos[0]) - tgt[0], float(pos[1]) - tgt[1]) < p["NAV_ACC_RAD"]:
+                    self._phase = "descend"
+            if self._phase == "descend":
+                self._landing = True
+                self._descend_at(float(tgt[0]), float(tgt[1]), float(pos[2]))
+                if self._on_ground:
+                    self._phase = "landed"
+                    self._reached()
+                    self._mission_state = MissionState.COMPLETE
+                    self._emit("text", "Mission finished: landed")
+            return
+        self._hold_at(tgt.copy(), speed)
+        radius = item.param2 if item.command == M.NAV_WAYPOINT and item.param2 > 0 else p["NAV_ACC_RAD"]
+        if self._item_reached_at is None:
+            horizontal = math.hypot(float(pos[0]) - tgt[0], float(pos[1]) - tgt[1])
+            if horizontal <= radius and abs(float(pos[2]) - tgt[2]) <= p["NAV_MC_ALT_RAD"]:
+                self._item_reached_at = self._now
+                self._reached()
+            return
+        if item.command == M.NAV_LOITER_UNLIM:
+            return
+        hold = item.param1 if item.command in (M.NAV_WAYPOINT, M.NAV_LOITER_TIME) else 0.0
+        if not math.isfinite(hold) or hold < 0:
+            hold = 0.0
+        if self._now - self._item_reached_at >= hold * 1e6:
+            self._advance()
