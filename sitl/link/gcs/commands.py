@@ -82,6 +82,12 @@ class Command:
         return (self.command, self.frame, self.is_int, *("nan" if v != v else v for v in self.p))
 
 
+def _message_id(value: float) -> int | None:
+    """A message id param (MESSAGE_INTERVAL carries it as uint16), or None for garbage."""
+    v = finite(value)
+    return int(v) if v is not None and 0 <= v <= 65535 and v == int(v) else None
+
+
 @dataclass
 class _Last:
     key: tuple[object, ...]
@@ -262,29 +268,28 @@ class CommandService:
     # ---- requests ---------------------------------------------------------------------------
 
     def _set_message_interval(self, c: Command, ctx: Context) -> tuple[Outcome, list[Message]]:
-        mid, interval = finite(c.p[0]), finite(c.p[1])
-        if mid is None or interval is None:
+        mid, interval = _message_id(c.p[0]), finite(c.p[1])
+        if mid is None or interval is None or not -1 <= interval <= INT32_MAX:
             return self._denied("Message interval: bad params")
-        if not self.v.streams(ctx.link_id).set_interval(int(mid), int(interval)):
+        if not self.v.streams(ctx.link_id).set_interval(mid, int(interval)):
             self.v.rejections.reject("message interval for a message we do not stream", str(int(mid)))
             return UNSUPPORTED, []
         return ACCEPTED, []
 
     def _get_message_interval(self, c: Command, ctx: Context) -> tuple[Outcome, list[Message]]:
-        mid = finite(c.p[0])
+        mid = _message_id(c.p[0])
         if mid is None:
             return self._denied("Message interval: bad message id")
-        value = self.v.streams(ctx.link_id).interval(int(mid))
-        return ACCEPTED, [M.MAVLink_message_interval_message(int(mid), value)]
+        value = self.v.streams(ctx.link_id).interval(mid)
+        return ACCEPTED, [M.MAVLink_message_interval_message(mid, value)]
 
     def _request_capabilities(self, c: Command, ctx: Context) -> tuple[Outcome, list[Message]]:
         return ACCEPTED, [self.v.autopilot_version()]
 
     def _request_message(self, c: Command, ctx: Context) -> tuple[Outcome, list[Message]]:
-        mid_f = finite(c.p[0])
-        if mid_f is None or mid_f < 0:
+        mid = _message_id(c.p[0])
+        if mid is None:
             return self._denied("Request message: bad message id")
-        mid = int(mid_f)
         v = self.v
         if mid == M.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
             return ACCEPTED, [v.autopilot_version()]

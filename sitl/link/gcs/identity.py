@@ -200,7 +200,9 @@ class ModeCodec:
         return f
 
 
-def heartbeat(codec: ModeCodec, mav_type: int, mode: Mode, armed: bool, *, critical: bool = False) -> Message:
+def heartbeat(
+    codec: ModeCodec, mav_type: int, mode: Mode, armed: bool, *, critical: bool = False, custom_mode: int | None = None
+) -> Message:
     """HEARTBEAT: STANDBY disarmed, ACTIVE armed, CRITICAL when the caller says so (battery)."""
     if critical:
         status = mavlink.MAV_STATE_CRITICAL
@@ -209,7 +211,12 @@ def heartbeat(codec: ModeCodec, mav_type: int, mode: Mode, armed: bool, *, criti
     else:
         status = mavlink.MAV_STATE_STANDBY
     return mavlink.MAVLink_heartbeat_message(
-        mav_type, codec.autopilot, codec.base_mode(mode, armed), codec.custom_mode(mode), status, 3
+        mav_type,
+        codec.autopilot,
+        codec.base_mode(mode, armed),
+        codec.custom_mode(mode) if custom_mode is None else custom_mode,
+        status,
+        3,
     )
 
 

@@ -59,7 +59,8 @@ class GcsVehicle:
         autopilot: Autopilot,
         *,
         style: str = "px4",
-        rotor_count: int = 4,
+        rotor_count: int | None = None,
+        vehicle: Any = None,
         vehicle_type: int | None = None,
         origin: Home | None = None,
         epoch_unix_us: int = DEFAULT_EPOCH_UNIX_US,
@@ -77,6 +78,9 @@ class GcsVehicle:
         self.autopilot = autopilot
         self.style = style
         self.codec = ModeCodec(style)
+        if rotor_count is None:
+            rotor_count = int(getattr(vehicle, "rotor_count", 4))
+        self.rotor_count = rotor_count
         self.mav_type = _vehicle_type(rotor_count) if vehicle_type is None else vehicle_type
         self.origin = origin or Home()
         self.uid = UID_BASE + sysid if uid is None else uid
@@ -102,6 +106,7 @@ class GcsVehicle:
         self.statustext = StatusText()
         self._links: dict[int, LinkStreams] = {}
         self._last_mission_current: int | None = None
+        self._guided = False  # ArduPilot style: GUIDED asked for and granted as HOLD (see request_mode)
 
     # ---- links ------------------------------------------------------------------------------
 
@@ -144,20 +149,45 @@ class GcsVehicle:
     def home_position(self) -> Message:
         return home_position_message(self.autopilot, self.origin, 0 if self.snapshot is None else self.snapshot.time_us)
 
+    def custom_mode(self) -> int:
+        """The custom_mode we report: the autopilot's mode, or GUIDED while the ArduPilot-style
+        GUIDED latch holds (see `request_mode`)."""
+        mode = self.autopilot.mode
+        if self._guided and mode not in (Mode.HOLD, Mode.TAKEOFF):
+            self._guided = False
+        if self._guided:
+            return self.codec.custom_mode(Mode.OFFBOARD)
+        return self.codec.custom_mode(mode)
+
     def heartbeat(self) -> Message:
         snap = self.snapshot
         armed = self.autopilot.armed
         critical = bool(armed and snap is not None and snap.has_battery and snap.battery_remaining < 0.05)
-        return heartbeat(self.codec, self.mav_type, self.autopilot.mode, armed, critical=critical)
+        return heartbeat(
+            self.codec, self.mav_type, self.autopilot.mode, armed, critical=critical, custom_mode=self.custom_mode()
+        )
 
     def request_mode(self, mode: Mode) -> Outcome:
-        """A mode a GCS asked for. ArduPilot style: GUIDED while in TAKEOFF (which reports GUIDED)
-        is already there."""
+        """A mode a GCS asked for.
+
+        ArduPilot style, GUIDED (= OFFBOARD here): ArduCopter's GUIDED holds position until given a
+        target (MAVProxy: `mode GUIDED`, `takeoff 10`, `guided LAT LON ALT`); our OFFBOARD needs a
+        setpoint stream first. So when OFFBOARD is refused, GUIDED is granted as HOLD (which flies
+        to goto targets) and reported as GUIDED until the stack leaves HOLD/TAKEOFF."""
         self.intended_mode = mode
         ap = self.autopilot
-        if self.style == "ardupilot" and self.codec.custom_mode(ap.mode) == self.codec.custom_mode(mode):
+        if self.style != "ardupilot":
+            return ap.set_mode(mode)
+        if self.custom_mode() == self.codec.custom_mode(mode):
             return Outcome(Result.ACCEPTED)
-        return ap.set_mode(mode)
+        self._guided = False
+        outcome = ap.set_mode(mode)
+        if mode == Mode.OFFBOARD and not outcome.accepted:
+            held = ap.hold()
+            if held.accepted:
+                self._guided = True
+                return held
+        return outcome
 
     def _text(self, text: str, severity: int = M.MAV_SEVERITY_WARNING) -> list[Message]:
         return self.statustext.messages(text, severity)
@@ -403,6 +433,8 @@ class GcsVehicle:
     def tick(self, time_us: int, snapshot: VehicleSnapshot) -> list[Reply]:
         """Everything due at `time_us`: the runner calls it at least at the fastest stream rate."""
         self.snapshot = snapshot
+        self.origin = snapshot.origin
+        self.telemetry.origin = snapshot.origin
         out: list[Reply] = []
         beat = False
         for event in self.autopilot.drain_events():
