@@ -292,6 +292,9 @@ def test_a_failing_sink_is_counted_and_logged_never_raised(tmp_path: Path, caplo
     recorder, _, _ = record(tmp_path, world, batch_s=0.1)
 
     class Broken:
+        def send_chunks(self, *a, **k):
+            raise RuntimeError("viewer gone")
+
         def send_columns(self, *a, **k):
             raise RuntimeError("viewer gone")
 
