@@ -205,10 +205,20 @@ def cascade(
         )
         # rotor-drag feed-forward at the velocity setpoint (Faessler, Franchi & Scaramuzza, RA-L 2018):
         # without it the integrator has to learn the drag of every cruise speed and unlearn it on arrival
+        # The drag acts in the rotor plane (body x–y, k_d) and along the axis (k_z), so it is formed in
+        # the body frame at the current attitude: tilted forward, part of it lifts.
         drag = g[G_DRAG_FF]
-        acc_sp[0] += drag * v[V_DRAG_XY] * vel_sp[0]
-        acc_sp[1] += drag * v[V_DRAG_XY] * vel_sp[1]
-        acc_sp[2] += drag * v[V_DRAG_Z] * vel_sp[2]
+        if drag > 0.0:
+            w_, x_, y_, z_ = q[0], q[1], q[2], q[3]
+            r00, r01, r02 = 1 - 2 * (y_ * y_ + z_ * z_), 2 * (x_ * y_ - w_ * z_), 2 * (x_ * z_ + w_ * y_)
+            r10, r11, r12 = 2 * (x_ * y_ + w_ * z_), 1 - 2 * (x_ * x_ + z_ * z_), 2 * (y_ * z_ - w_ * x_)
+            r20, r21, r22 = 2 * (x_ * z_ - w_ * y_), 2 * (y_ * z_ + w_ * x_), 1 - 2 * (x_ * x_ + y_ * y_)
+            bx_ = drag * v[V_DRAG_XY] * (r00 * vel_sp[0] + r10 * vel_sp[1] + r20 * vel_sp[2])
+            by_ = drag * v[V_DRAG_XY] * (r01 * vel_sp[0] + r11 * vel_sp[1] + r21 * vel_sp[2])
+            bz_ = drag * v[V_DRAG_Z] * (r02 * vel_sp[0] + r12 * vel_sp[1] + r22 * vel_sp[2])
+            acc_sp[0] += r00 * bx_ + r01 * by_ + r02 * bz_
+            acc_sp[1] += r10 * bx_ + r11 * by_ + r12 * bz_
+            acc_sp[2] += r20 * bx_ + r21 * by_ + r22 * bz_
         mass = v[V_MASS]
         f_max = v[V_FORCE_MAX] / mass
         force_flags = acceleration_to_specific_force(

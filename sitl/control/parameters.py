@@ -87,7 +87,8 @@ SPECS: tuple[Spec, ...] = (
     Spec("MPC_ACC_DOWN_MAX", 3.0, 0.5, 15.0, "m/s²", "vertical braking acceleration toward a target",
          column=C.G_ACC_Z),
     Spec("MPC_TILTMAX_AIR", 45.0, 20.0, 89.0, "deg", "maximum tilt", column=C.G_TILT_MAX, scale=DEG),
-    Spec("MPC_THR_MIN", 0.12, 0.05, 0.5, "", "minimum collective, fraction of the maximum", column=C.G_THR_MIN),
+    Spec("MPC_THR_MIN", 0.05, 0.02, 0.5, "", "minimum collective, fraction of the maximum (PX4 0.12 is of its "
+         "normalised thrust; 0.05 keeps a T/W 5.7 hexarotor able to descend)", column=C.G_THR_MIN),
     Spec("MPC_THR_MAX", 1.0, 0.5, 1.0, "", "maximum collective, fraction of the maximum", column=C.G_THR_MAX),
     Spec("MPC_THR_HOVER", 0.5, 0.05, 0.95, "", "hover command (derived from the vehicle; setting it scales the "
          "mass the controller assumes, as a mis-set PX4 hover thrust would)"),
