@@ -198,3 +198,13 @@ def test_messages_for_another_system_are_ignored_not_answered() -> None:
     ):
         assert b.v.handle(wire(m), 0, 0) == []
     assert not b.ap.calls and not b.v.rejections.total
+
+
+def test_decoder_and_encoder_take_the_development_dialect() -> None:
+    """GCS links decode AVAILABLE_MODES & co.: sitl.link.mavlink's additive `dialect` parameter."""
+    from sitl.link.mavlink import Decoder, Encoder
+
+    frame = Encoder(1, 1, dialect=M).pack(M.MAVLink_current_mode_message(1, 3 << 16, 3 << 16))
+    assert [m.get_type() for m in Decoder(dialect=M).feed(frame)] == ["CURRENT_MODE"]
+    common = Decoder()
+    assert common.feed(frame) == [] and common.rejected["unknown message id"] == 1

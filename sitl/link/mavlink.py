@@ -12,6 +12,7 @@ is counted by reason.
 from __future__ import annotations
 
 from collections import Counter
+from types import ModuleType
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -25,8 +26,13 @@ MAX_BUFFER = 1 << 20  # bytes kept while waiting for a frame's tail; beyond it t
 class Decoder:
     """Bytes in, verified MAVLink messages out; `rejected` counts what was refused and why."""
 
-    def __init__(self, accept_v1: bool = True, rejections: Rejections | None = None) -> None:
-        self._mav = mavlink.MAVLink(None)
+    def __init__(
+        self, accept_v1: bool = True, rejections: Rejections | None = None, dialect: ModuleType | None = None
+    ) -> None:
+        # dialect: a pymavlink dialect module (default common); ground-station links use
+        # pymavlink.dialects.v20.development, where pymavlink 2.4.50 keeps the Standard Modes messages
+        self._dialect = dialect or mavlink
+        self._mav = self._dialect.MAVLink(None)
         self._mav.robust_parsing = True
         self._buffer = bytearray()
         self.accept_v1 = accept_v1
@@ -76,7 +82,7 @@ class Decoder:
                 self.rejections.reject("MAVLink 1 frame", count=1)
                 i += 1
                 continue
-            if msg_id not in mavlink.mavlink_map:
+            if msg_id not in self._dialect.mavlink_map:
                 self.rejections.reject("unknown message id", count=1)
                 i += 1
                 continue
@@ -103,7 +109,7 @@ class Decoder:
             msg_id = buf[i + 5]
         else:
             return None
-        if n - i < length or msg_id not in mavlink.mavlink_map:
+        if n - i < length or msg_id not in self._dialect.mavlink_map:
             return None
         try:
             self._mav.decode(bytearray(buf[i : i + length]))
@@ -130,8 +136,8 @@ def _next_magic(buf: bytearray, start: int) -> int:
 class Encoder:
     """Messages out as MAVLink 2 frames from one (system, component), with its own sequence."""
 
-    def __init__(self, system: int, component: int) -> None:
-        self.mav = mavlink.MAVLink(None, srcSystem=system, srcComponent=component)
+    def __init__(self, system: int, component: int, dialect: ModuleType | None = None) -> None:
+        self.mav = (dialect or mavlink).MAVLink(None, srcSystem=system, srcComponent=component)
         self.mav.WIRE_PROTOCOL_VERSION = "2.0"
 
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
