@@ -40,6 +40,7 @@ class Flight:
         self.events: list[Event] = []
         self.reached: dict[int, np.ndarray] = {}  # truth position when each item was reported reached
         self.times: list[float] = []
+        self.landed_states: set[LandedState] = set()
         self.positions: list[np.ndarray] = []
         self.on_step: Callable[[Flight], None] | None = None
         self.estimate = self.estimator.update(self.world)
@@ -71,6 +72,7 @@ class Flight:
             if e.kind == "mission_item_reached" and e.seq is not None:
                 self.reached.setdefault(e.seq, self.position)
         self.times.append(self.t)
+        self.landed_states.add(self.stack.landed_state)
         self.positions.append(self.position)
 
     def run(self, seconds: float, until: Callable[[], bool] | None = None) -> bool:
@@ -373,3 +375,47 @@ def test_estimator_kinds() -> None:
     assert make_estimator("truth", w).update(w).valid
     with pytest.raises(ValueError, match="kind"):
         make_estimator("magic", w)
+
+
+def test_mission_from_the_ground_takeoff_jump_land() -> None:
+    f = Flight(params={"COM_DISARM_LAND": 1.0})
+    f.settle()
+    items = [
+        MissionItem(seq=0, frame=3, command=22, z=4.0),  # NAV_TAKEOFF at 4 m, here
+        MissionItem(seq=1, frame=1, command=16, x=6.0, y=0.0, z=-4.0),
+        MissionItem(seq=2, frame=1, command=19, x=6.0, y=4.0, z=-5.0, param1=0.5),  # loiter 0.5 s
+        MissionItem(seq=3, frame=2, command=177, param1=1.0, param2=1.0),  # DO_JUMP to 1, once
+        MissionItem(seq=4, frame=1, command=21, x=2.0, y=2.0, z=0.0),  # NAV_LAND there
+    ]
+    assert not f.stack.start_mission().accepted  # nothing uploaded yet
+    assert f.stack.upload_mission(items).accepted
+    assert f.stack.mission_state == MissionState.NOT_STARTED
+    assert f.stack.set_mode(Mode.MISSION).accepted
+    assert f.stack.arm().accepted  # arming in mission mode starts it
+    assert f.run(2.0, lambda: f.stack.landed_state == LandedState.TAKEOFF)
+    assert f.run(60.0, lambda: not f.stack.armed), f.texts()
+    seqs = [e.seq for e in f.kinds("mission_item_reached")]
+    assert seqs == [0, 1, 2, 3, 1, 2, 3, 4]
+    assert f.stack.mission_state == MissionState.COMPLETE
+    assert math.hypot(f.position[0] - 2.0, f.position[1] - 2.0) < 0.5
+    assert {LandedState.TAKEOFF, LandedState.IN_AIR, LandedState.LANDING, LandedState.ON_GROUND} <= f.landed_states
+    assert f.world.sim.state.landed[0]
+
+
+def test_mission_ending_in_rtl_and_bad_uploads() -> None:
+    f = Flight(params={"RTL_RETURN_ALT": 6.0})
+    bad = [MissionItem(seq=0, frame=1, command=16, x=math.nan, y=0.0, z=-5.0)]
+    assert f.stack.upload_mission(bad).result == Result.DENIED
+    assert f.stack.upload_mission([MissionItem(seq=0, frame=1, command=31)]).result == Result.DENIED  # unknown NAV
+    assert f.stack.upload_mission([MissionItem(seq=3, frame=1, command=16)]).result == Result.DENIED  # seq gap
+    f.takeoff(5.0)
+    items = [
+        MissionItem(seq=0, frame=1, command=16, x=8.0, y=-3.0, z=-6.0),
+        MissionItem(seq=1, frame=2, command=2000),  # a camera item: accepted, skipped
+        MissionItem(seq=2, frame=2, command=20),
+    ]
+    assert f.stack.upload_mission(items).accepted and f.stack.start_mission().accepted
+    assert f.run(15.0, lambda: f.stack.mode == Mode.RTL), f.texts()
+    assert f.stack.mission_state == MissionState.COMPLETE
+    assert f.run(40.0, lambda: not f.stack.armed), f.texts()
+    assert math.hypot(*f.position[:2]) < 1.0
