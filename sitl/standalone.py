@@ -126,7 +126,9 @@ class Standalone:
             world = World(vehicle, 1, seed=seeds[i] if seeds else seed + i, environment=self.environment)
             start = list(positions[i]) if positions else [0.0, self.config.spacing_m * i, 0.0]
             world.reset(position=start)
-            stack = FlightStack(world.vehicle, self.environment.home, start=np.array(start, dtype=float))
+            stack = FlightStack(world.vehicle, self.environment.home)
+            if any(start):
+                stack.set_home(np.array(start, dtype=float))  # home is where it stands, not the NED origin
             events: list[Event] = []
             services = GcsVehicle(first + i, _EventTap(stack, events), style=self.config.style, vehicle=world.vehicle)
             for link in self.links:

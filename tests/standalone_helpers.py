@@ -58,3 +58,18 @@ def wait_for(predicate: Callable[[], bool], timeout_s: float, what: str, poll_s:
 
 def horizontal_distance(a: np.ndarray, b: np.ndarray) -> float:
     return math.hypot(float(a[0] - b[0]), float(a[1] - b[1]))
+
+
+def mavlink2_gcs(port: int, system: int = 255, component: int = 190):
+    """A pymavlink ground station on udpin 127.0.0.1:`port` that speaks MAVLink 2 (development
+    dialect). mavutil picks MAVLink 1 unless MAVLINK20 is in the environment, and MAVLink 1 drops
+    extension fields (mission_type…), so the encoder is replaced rather than the process environment."""
+    from pymavlink import mavutil
+    from pymavlink.dialects.v20 import development
+
+    conn = mavutil.mavlink_connection(
+        f"udpin:127.0.0.1:{port}", source_system=system, source_component=component, dialect="development"
+    )
+    conn.mav = development.MAVLink(conn, srcSystem=system, srcComponent=component)
+    conn.mav.WIRE_PROTOCOL_VERSION = "2.0"
+    return conn

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import socket
 import subprocess
 import sys
@@ -14,7 +15,7 @@ from pymavlink.dialects.v20 import development as mavlink
 
 from sitl.link.datagram import LinkSpec, LinkSpecError
 from sitl.standalone import Standalone, StandaloneConfig
-from tests.standalone_helpers import free_udp_port, standalone, wait_for
+from tests.standalone_helpers import free_udp_port, mavlink2_gcs, standalone, wait_for
 
 
 @pytest.mark.parametrize(
@@ -27,7 +28,7 @@ from tests.standalone_helpers import free_udp_port, standalone, wait_for
     ],
 )
 def test_link_spec_mistakes_say_what_is_wrong(text: str, message: str) -> None:
-    with pytest.raises(LinkSpecError, match=message):
+    with pytest.raises(LinkSpecError, match=re.escape(message)):
         LinkSpec.parse(text)
 
 
@@ -37,9 +38,7 @@ def test_link_specs_default_to_loopback() -> None:
 
 
 def _gcs(port: int) -> mavutil.mavfile:
-    return mavutil.mavlink_connection(
-        f"udpin:127.0.0.1:{port}", source_system=255, source_component=190, dialect="development"
-    )
+    return mavlink2_gcs(port)
 
 
 def _heartbeats(conn: mavutil.mavfile, seconds: float) -> dict[int, object]:

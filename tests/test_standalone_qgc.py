@@ -12,10 +12,9 @@ from __future__ import annotations
 import time
 
 import pytest
-from pymavlink import mavutil
 from pymavlink.dialects.v20 import development as mavlink
 
-from tests.standalone_helpers import standalone
+from tests.standalone_helpers import mavlink2_gcs, standalone
 
 CAPABILITIES_NEEDED = (
     mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
@@ -31,9 +30,7 @@ class Gcs:
     """A pymavlink ground station (sysid 255) that keeps its heartbeat going while it waits."""
 
     def __init__(self, port: int) -> None:
-        self.conn = mavutil.mavlink_connection(
-            f"udpin:127.0.0.1:{port}", source_system=255, source_component=190, dialect="development"
-        )
+        self.conn = mavlink2_gcs(port)
         self.mav = self.conn.mav
         self._beat = 0.0
 
@@ -72,7 +69,7 @@ def test_qgc_connect_sequence_completes_without_a_stalled_step() -> None:
         assert version.capabilities & CAPABILITIES_NEEDED == CAPABILITIES_NEEDED
         assert version.flight_sw_version != 0 and version.uid != 0
 
-        result = gcs.request_message(mavlink.MAVLINK_MSG_ID_PROTOCOL_VERSION)
+        result = gcs.request_message(300)  # PROTOCOL_VERSION: not generated in pymavlink 2.4.50
         assert result in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED)
         if result == mavlink.MAV_RESULT_ACCEPTED:
             assert gcs.wait("PROTOCOL_VERSION").max_version >= 200
@@ -86,7 +83,7 @@ def test_qgc_connect_sequence_completes_without_a_stalled_step() -> None:
         assert sorted(modes) == list(range(1, first.number_modes + 1))
         assert first.number_modes >= 6
 
-        for metadata in (mavlink.MAVLINK_MSG_ID_COMPONENT_METADATA, mavlink.MAVLINK_MSG_ID_COMPONENT_INFORMATION):
+        for metadata in (397, 395):  # COMPONENT_METADATA, COMPONENT_INFORMATION
             assert gcs.request_message(metadata) in (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_UNSUPPORTED)
 
         gcs.mav.param_request_list_send(1, 1)
