@@ -176,3 +176,24 @@ def test_guided_waypoint_from_mavproxy_is_a_goto() -> None:
     assert ack.get_type() == "MISSION_ACK" and ack.type == M.MAV_MISSION_ACCEPTED
     ((pos, _, _),) = b.ap.called("goto")
     assert pos[0] == pytest.approx(111.2, abs=0.5) and pos[2] == pytest.approx(-15.0)
+
+
+def test_mission_frame_items_may_leave_params_unused_as_nan() -> None:
+    """MAVSDK adds a DO_CHANGE_SPEED after each waypoint: frame MISSION, x/y 0, z NaN."""
+    b = Bench()
+    b.send(M.MAVLink_mission_count_message(1, 1, 2, 0))
+    b.send(_item(0))
+    speed = M.MAVLink_mission_item_int_message(
+        1, 1, 1, M.MAV_FRAME_MISSION, M.MAV_CMD_DO_CHANGE_SPEED, 0, 1, 1, 4.0, -1, 0, 0, 0, float("nan"), 0
+    )
+    (ack,) = b.send(speed)
+    assert ack.type == M.MAV_MISSION_ACCEPTED
+    ((items,),) = b.ap.called("upload_mission")
+    assert items[1].command == M.MAV_CMD_DO_CHANGE_SPEED and items[1].param2 == 4.0
+    b.send(M.MAVLink_mission_count_message(1, 1, 1, 0))
+    (ack,) = of_type(b.send(_nan_alt_item()), "MISSION_ACK")
+    assert ack.type == M.MAV_MISSION_INVALID_PARAM7, "a waypoint needs its altitude"
+
+
+def _nan_alt_item():
+    return M.MAVLink_mission_item_int_message(1, 1, 0, 6, 16, 0, 1, 0, 0, 0, 0, LAT, LON, float("nan"), 0)

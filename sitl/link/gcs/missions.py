@@ -145,8 +145,8 @@ class MissionService:
                 x, y = x * 1e-7, y * 1e-7
             elif frame in LOCAL_FRAMES:
                 x, y = x * 1e-4, y * 1e-4
-        if not math.isfinite(z):
-            return None, M.MAV_MISSION_INVALID_PARAM7
+        if math.isinf(z) or (math.isnan(z) and frame != M.MAV_FRAME_MISSION):
+            return None, M.MAV_MISSION_INVALID_PARAM7  # MAV_FRAME_MISSION: NaN = unused (MAVSDK's DO_CHANGE_SPEED)
         if frame in GLOBAL_FRAMES:
             if not (math.isfinite(x) and -90.0 <= x <= 90.0):
                 return None, M.MAV_MISSION_INVALID_PARAM5_X
