@@ -8,6 +8,8 @@ it) without the blueprint knowing how many vehicles there are. Logged flights co
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import rerun.blueprint as rrb
 
 from sitl.viz.recorder import TIMELINE
@@ -35,13 +37,32 @@ PANELS: list[tuple[str, list[tuple[str, str]]]] = [
 ]  # fmt: skip
 
 
-def default_blueprint(*, collapse_panels: bool = False) -> rrb.Blueprint:
+def default_blueprint(
+    *,
+    collapse_panels: bool = False,
+    active_tab: int | str = 0,
+    eye: tuple[Sequence[float], Sequence[float]] | None = None,
+) -> rrb.Blueprint:
     """3D view of the world (NED, ground grid, vehicles, trails) above the event log, next to
-    tabs of time-series panels; the time panel on `sim_time`."""
+    tabs of time-series panels; the time panel on `sim_time`.
+
+    `active_tab`: the tab shown first (index or name, e.g. "position"). `eye`: (position,
+    look target) of the 3D camera in NED metres, e.g. `([-6, -5, -7], [0, 0, -4])` to frame a
+    take-off near home; by default the viewer fits the whole scene, which the 100 m ground grid
+    dominates (a small vehicle is then a few pixels: the README's picture sets an eye)."""
+    names = [tab for tab, _ in PANELS]
+    tab_index = names.index(active_tab) if isinstance(active_tab, str) else int(active_tab)
+    eye_controls = None
+    if eye is not None:
+        position, target = eye
+        eye_controls = rrb.EyeControls3D(
+            position=[float(x) for x in position], look_target=[float(x) for x in target], eye_up=[0.0, 0.0, -1.0]
+        )  # NED: up is −z
     world = rrb.Spatial3DView(
         name="world (NED)",
         origin="/world",
         line_grid=rrb.LineGrid3D(visible=True, spacing=1.0),
+        eye_controls=eye_controls,
     )
     events = rrb.TextLogView(name="events", origin="/events")
     tabs = rrb.Tabs(
@@ -49,7 +70,7 @@ def default_blueprint(*, collapse_panels: bool = False) -> rrb.Blueprint:
             rrb.Vertical(*[rrb.TimeSeriesView(name=title, origin=origin) for title, origin in panels], name=tab)
             for tab, panels in PANELS
         ],
-        active_tab=0,
+        active_tab=tab_index,
     )
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(world, events, row_shares=[3, 1]), tabs, column_shares=[3, 2]),
