@@ -74,6 +74,6 @@ def default_blueprint(
     )
     return rrb.Blueprint(
         rrb.Horizontal(rrb.Vertical(world, events, row_shares=[3, 1]), tabs, column_shares=[3, 2]),
-        rrb.TimePanel(timeline=TIMELINE),
+        rrb.TimePanel(timeline=TIMELINE, state="collapsed" if collapse_panels else None),  # ours overrides the flag
         collapse_panels=collapse_panels,
     )
