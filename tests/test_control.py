@@ -134,7 +134,7 @@ def test_takeoff_mission_rtl(vehicle: str) -> None:
     items = [
         MissionItem(seq=0, frame=0, command=16, x=f.home.latitude_deg, y=f.home.longitude_deg, z=f.home.altitude_m),
         MissionItem(seq=1, frame=1, command=16, x=wps[0][0], y=wps[0][1], z=wps[0][2], param2=1.0),
-        MissionItem(seq=2, frame=2, command=178, param1=1.0, param2=4.0, param3=-1.0),
+        MissionItem(seq=2, frame=2, command=178, param1=math.nan, param2=4.0, param3=-1.0, param4=math.nan),
         global_item(3, f, wps[1], frame=6, param2=1.0),
         global_item(4, f, wps[2], frame=0, param2=1.0, param1=1.0),
         global_item(5, f, wps[3], frame=3, param2=1.0),

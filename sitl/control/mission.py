@@ -56,7 +56,7 @@ def validate(items: list[MissionItem]) -> str | None:
                 return f"Mission rejected: item {i} position not finite"
             if item.frame in FRAME_GLOBAL | FRAME_RELATIVE and not (-90 <= item.x <= 90 and -180 <= item.y <= 180):
                 return f"Mission rejected: item {i} latitude/longitude"
-        if item.command == DO_JUMP and not 0 <= item.param1 < len(items):
+        if item.command == DO_JUMP and not (0 <= item.param1 < len(items) and math.isfinite(item.param2)):
             return f"Mission rejected: item {i} jumps to {item.param1:g}"
     return None
 
@@ -71,7 +71,7 @@ def is_home_placeholder(items: list[MissionItem], origin: Home, home_ned: np.nda
         return False
     if first.x == 0.0 and first.y == 0.0:
         return True
-    p = geodetic_to_ned(np.float64(first.x), np.float64(first.y), np.float64(origin.altitude_m), origin)
+    p = geodetic_to_ned(np.array(first.x), np.array(first.y), np.array(origin.altitude_m), origin)
     return bool(math.hypot(float(p[0]) - home_ned[0], float(p[1]) - home_ned[1]) <= HOME_PLACEHOLDER_RADIUS_M)
 
 
@@ -89,5 +89,5 @@ def target(item: MissionItem, origin: Home, home_ned: np.ndarray) -> tuple[float
     down = origin.altitude_m - alt  # NED down of that altitude about the origin (exact to < 1 mm near home)
     if item.x == 0.0 and item.y == 0.0:
         return nan, nan, down
-    p = geodetic_to_ned(np.float64(item.x), np.float64(item.y), np.float64(alt), origin)
+    p = geodetic_to_ned(np.array(item.x), np.array(item.y), np.array(alt), origin)
     return float(p[0]), float(p[1]), float(p[2])

@@ -793,7 +793,8 @@ class FlightStack:
                 return
             # airspeed (0) or ground speed (1): a multicopter flies ground speed either way
             speed = item.param2
-            if cmd == M.DO_CHANGE_SPEED and math.isfinite(speed) and speed > 0 and int(item.param1) in (0, 1):
+            kind = item.param1 if math.isfinite(item.param1) else 1.0
+            if cmd == M.DO_CHANGE_SPEED and math.isfinite(speed) and speed > 0 and int(kind) in (0, 1):
                 self._mission_speed = float(item.param2)
             self._reached()
             if cmd == M.DO_JUMP:
