@@ -51,6 +51,7 @@ def fly(vehicle: str, estimator: str, params: dict[str, float]) -> dict[str, flo
         return world.time_us * 1e-6
 
     run(2.0, lambda: e.valid)
+    step()  # the stack sees an estimate at its next update
     assert stack.arm().accepted, stack.prearm_failures()
     armed_at = len(log)
     stack.takeoff(10.0)
