@@ -443,7 +443,6 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.mark.live
 @pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads Linux /proc/net/tcp")
 def test_serve_binds_loopback_unless_told_otherwise(tmp_path: Path) -> None:
     port = _free_port()
@@ -453,7 +452,6 @@ def test_serve_binds_loopback_unless_told_otherwise(tmp_path: Path) -> None:
     assert "EXPOSED" in parse_sink("serve:0.0.0.0:9876").describe()
 
 
-@pytest.mark.live
 @pytest.mark.filterwarnings("ignore:RRD file has no footer")  # the receiver's file, ended by SIGINT
 def test_connect_streams_to_a_running_rerun_server(tmp_path: Path) -> None:
     port = _free_port()
@@ -479,7 +477,6 @@ def test_connect_streams_to_a_running_rerun_server(tmp_path: Path) -> None:
     assert t.tolist() == list(range(0, 501 * 4000, 4000))
 
 
-@pytest.mark.live
 def test_a_viewer_that_stops_reading_never_blocks_steps_or_the_file(tmp_path: Path) -> None:
     """A peer that accepts the connection and never reads: steps stay fast, the file is complete,
     closing gives up on the peer after its timeout."""
