@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 import socket
 import subprocess
@@ -145,3 +146,35 @@ def test_cli_standalone_mistakes_are_one_line(args: tuple[str, ...], message: st
     assert result.returncode == 2
     assert message in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_gcs_link_loss_triggers_rtl_and_lands_home() -> None:
+    """A ground station that heartbeats, arms and takes off, then goes silent: after COM_DL_LOSS_T
+    of sim time the vehicle returns and lands, and says why (STATUSTEXT)."""
+    with standalone(("iris",), speed=8.0) as (vehicle, port):
+        conn = _gcs(port)
+        stack = vehicle.pilots[0].stack
+
+        def beat_until(predicate, seconds: float) -> None:
+            end = time.monotonic() + seconds
+            while time.monotonic() < end and not predicate():
+                conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+                conn.recv_match(blocking=True, timeout=0.05)
+            assert predicate()
+
+        assert _heartbeats(conn, 1.5), "no heartbeat: a udpin GCS cannot send before it has heard the vehicle"
+        conn.mav.param_set_send(1, 1, b"RTL_RETURN_ALT", 6.0, mavlink.MAV_PARAM_TYPE_REAL32)
+        conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+        conn.mav.command_long_send(1, 1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, math.nan, math.nan, math.nan, 0)
+        beat_until(lambda: -float(vehicle.pilots[0].world.state.position[0, 2]) > 2.0, 10)
+        assert stack.mode.value in ("takeoff", "hold")
+        texts: list[str] = []
+        end = time.monotonic() + 30  # silence: no more heartbeats
+        while time.monotonic() < end and stack.armed:
+            msg = conn.recv_match(type="STATUSTEXT", blocking=True, timeout=0.1)
+            if msg is not None:
+                texts.append(msg.text)
+        assert not stack.armed, f"still armed in {stack.mode} after the link went silent"
+        assert any("link" in t.lower() for t in texts), texts
+        assert np.linalg.norm(vehicle.pilots[0].world.state.position[0, :2]) < 1.0
+        conn.close()

@@ -153,3 +153,58 @@ async def _until_finished(mission: MissionAsync, timeout: float) -> None:
             return
         await asyncio.sleep(0.2)
     raise AssertionError("MAVSDK never reported the mission finished (MISSION_CURRENT.mission_state)")
+
+
+def test_mavsdk_goto_offboard_and_land() -> None:
+    """DO_REPOSITION (goto_location), then offboard position setpoints (SET_POSITION_TARGET_LOCAL_NED
+    streamed by MAVSDK before and after `offboard.start()`), then land: truth follows each."""
+    from mavsdk.asyncio.plugins.offboard import OffboardAsync
+    from mavsdk.plugins.offboard import PositionNedYaw
+
+    with standalone(("iris",), speed=4.0) as (vehicle, port):
+        home = vehicle.environment.home
+
+        async def fly() -> None:
+            m, system = await _connect(port)
+            try:
+                telemetry, action, offboard = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
+                await _until(telemetry.subscribe_health(), lambda h: h.is_armable, 15, "is_armable")
+                await action.set_takeoff_altitude(6.0)
+                await action.arm()
+                await action.takeoff()
+                await _until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 5.7, 30, "6 m")
+
+                lat, lon, _ = ned_to_geodetic(np.array([8.0, -6.0, -6.0]), home)
+                await action.goto_location(float(lat), float(lon), home.altitude_m + 8.0, 90.0)
+                target = np.array([8.0, -6.0, -8.0])
+                await _wait_truth(vehicle, target, 1.0, 40)
+
+                setpoint = PositionNedYaw(north_m=-4.0, east_m=3.0, down_m=-5.0, yaw_deg=0.0)
+                await offboard.set_position_ned(setpoint)  # PX4 needs setpoints flowing before the switch
+                await offboard.start()
+                for _ in range(80):  # MAVSDK repeats the last setpoint itself; keep it fresh anyway
+                    await offboard.set_position_ned(setpoint)
+                    if np.linalg.norm(truth_ned(vehicle) - np.array([-4.0, 3.0, -5.0])) < 0.5:
+                        break
+                    await asyncio.sleep(0.25)
+                assert np.linalg.norm(truth_ned(vehicle) - np.array([-4.0, 3.0, -5.0])) < 0.5
+                await offboard.stop()
+
+                await action.land()
+                await _until(telemetry.subscribe_landed_state(), lambda s: s == LandedState.ON_GROUND, 60, "landed")
+                await _until(telemetry.subscribe_armed(), lambda a: not a, 30, "disarmed")
+            finally:
+                await m.__aexit__(None, None, None)
+
+        asyncio.run(asyncio.wait_for(fly(), 240))
+        assert horizontal_distance(truth_ned(vehicle), np.array([-4.0, 3.0, 0.0])) < 1.0
+
+
+async def _wait_truth(vehicle, target: np.ndarray, within_m: float, timeout: float) -> None:
+    loop = asyncio.get_running_loop()
+    end = loop.time() + timeout
+    while loop.time() < end:
+        if np.linalg.norm(truth_ned(vehicle) - target) < within_m:
+            return
+        await asyncio.sleep(0.1)
+    raise AssertionError(f"truth {truth_ned(vehicle).round(2)} never came within {within_m} m of {target}")
