@@ -254,7 +254,7 @@ class SensorEstimator:
         self._hist_v += dv
 
 
-KINDS = {"truth": TruthEstimator, "filter": SensorEstimator}
+KINDS: dict[str, type[TruthEstimator] | type[SensorEstimator]] = {"truth": TruthEstimator, "filter": SensorEstimator}
 
 
 def make_estimator(kind: str, world: World, index: int = 0) -> TruthEstimator | SensorEstimator:
