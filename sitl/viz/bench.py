@@ -9,8 +9,8 @@ link to a harness (`VehicleServer`: physics, sensors, MAVLink encode and decode,
 socket; what `sitl run --harness` does per step). The cases take turns in blocks of one
 recorder batch (so each block pays exactly one batch), in an order that rotates, so that the
 drifts of a shared machine hit every case alike (see `measure`). The table gives
-the median wall time per step over the blocks, the overhead against "off" (total over all
-blocks), and the main thread's CPU time per step (the SDK encodes and writes on threads of its
+the median wall time per step over the blocks, the overhead against "off" (median against
+median), and the main thread's CPU time per step (the SDK encodes and writes on threads of its
 own). Printed, never asserted: wall time on a shared machine is not a test.
 """
 
@@ -32,6 +32,7 @@ class Case:
     name: str
     sinks: list[str] | None  # None: no recorder
     kind: str = "world"  # world: World.step; link: a VehicleServer step for a harness
+    options: dict[str, Any] = field(default_factory=dict)  # FlightRecorder options
     wall_us: list[float] = field(default_factory=list)
     thread_us: list[float] = field(default_factory=list)
     world: Any = None
@@ -51,8 +52,8 @@ def _world() -> Any:
 def _stepper(world: Any, kind: str) -> Callable[[], None]:
     hover = world.vehicle.hover_commands()
     if kind == "world":
-        step = world.step
-        return lambda: step(actuators=hover)
+        world_step = world.step
+        return lambda: world_step(actuators=hover)
     # as tools/bench_link.py's "own cost": one harness reply decoded and one lockstep step sent
     from pymavlink.dialects.v20 import common as mavlink
 
@@ -65,17 +66,23 @@ def _stepper(world: Any, kind: str) -> Callable[[], None]:
         def send(self, data: bytes) -> None:
             pass
 
+        def recv(self, timeout: float) -> bytes:
+            return b""
+
+        def close(self) -> None:
+            pass
+
     server = VehicleServer(world, LockstepConfig(truth_interval_us=1), "bench")
     peer, decoder, encoder = NullPeer(), Decoder(), Encoder(250, 190)
     controls = [float(x) for x in hover] + [0.0] * (16 - len(hover))
 
-    def step() -> None:
+    def link_step() -> None:  # the server's private step: what it does per reply, without a socket
         reply = mavlink.MAVLink_hil_actuator_controls_message(world.time_us, controls, 129, 1)
         for msg in decoder.feed(encoder.pack(reply)):
             server._handle(msg)
         server._step_and_send(peer)
 
-    return step
+    return link_step
 
 
 def measure(blocks: int = 24, batch_s: float = 8.0, cases: list[Case] | None = None) -> tuple[list[Case], int]:
@@ -93,6 +100,7 @@ def measure(blocks: int = 24, batch_s: float = 8.0, cases: list[Case] | None = N
         Case("World.step: off", None),
         Case("World.step: on, save", ["save:{dir}/bench.rrd"]),
         Case("World.step: on, save + serve (no viewer)", ["save:{dir}/bench2.rrd", "serve:127.0.0.1:0"]),
+        Case("World.step: on, save, imu_hz=50 (decimated IMU)", ["save:{dir}/bench4.rrd"], options={"imu_hz": 50.0}),
         Case("harness link step: off", None, kind="link"),
         Case("harness link step: on, save", ["save:{dir}/bench3.rrd"], kind="link"),
     ]
@@ -108,7 +116,7 @@ def measure(blocks: int = 24, batch_s: float = 8.0, cases: list[Case] | None = N
                 if case.sinks is not None:
                     case.recording = Recording([s.format(dir=tmp) for s in case.sinks])
                     case.recorder = FlightRecorder(
-                        case.world, case.recording, batch_s=batch_s, latency_s=1e9, attach=False
+                        case.world, case.recording, batch_s=batch_s, latency_s=1e9, attach=False, **case.options
                     )
                     steps = case.recorder.capacity
             for case in cases:  # warm-up: first calls, a first batch
@@ -145,17 +153,18 @@ def _block(case: Case, steps: int) -> tuple[float, float]:
 
 
 def table(cases: list[Case]) -> str:
-    """Markdown: each case against the "off" case of its kind."""
-    base = {c.kind: sum(c.wall_us) for c in reversed(cases) if c.sinks is None}
+    """Markdown: each case against the "off" case of its kind, median against median (the
+    machine is shared: a neighbour's burst lands in a few blocks and moves a mean, not a median)."""
+    base = {c.kind: statistics.median(c.wall_us) for c in reversed(cases) if c.sinks is None}
     lines = [
         "| case | wall µs/step (median of blocks) | overhead vs off | main-thread CPU µs/step | batches |",
         "|---|---|---|---|---|",
     ]
     for c in cases:
-        b = base.get(c.kind)
-        over = "—" if c.sinks is None or not b else f"{100 * (sum(c.wall_us) - b) / b:+.1f} %"
-        batches = c.recorder.batches if c.recorder is not None else "—"
         wall, cpu = statistics.median(c.wall_us), statistics.median(c.thread_us)
+        b = base.get(c.kind)
+        over = "—" if c.sinks is None or not b else f"{100 * (wall - b) / b:+.1f} %"
+        batches = c.recorder.batches if c.recorder is not None else "—"
         lines.append(f"| {c.name} | {wall:.1f} | {over} | {cpu:.1f} | {batches} |")
     return "\n".join(lines)
 

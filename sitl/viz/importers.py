@@ -887,7 +887,7 @@ class _TlogReader:
         self.pending = 0
         self.t0: int | None = None
         self.last_us: int | None = None
-        self._mode_string = None
+        self._mode_string: Any = None  # pymavlink's mode_string_v10, imported on first use
 
     # framing ------------------------------------------------------------------------------
     @staticmethod
@@ -1082,8 +1082,8 @@ class _TlogReader:
         elif name == "HOME_POSITION":
             v.set_origin(1, m.latitude * 1e-7, m.longitude * 1e-7, m.altitude * 1e-3)
         elif name == "SERVO_OUTPUT_RAW":
-            row = tuple(getattr(m, f"servo{k}_raw", 0) or 0 for k in range(1, 17))
-            v.add("outputs" if m.port == 0 else f"outputs_{m.port}", t, row)
+            servos = tuple(getattr(m, f"servo{k}_raw", 0) or 0 for k in range(1, 17))
+            v.add("outputs" if m.port == 0 else f"outputs_{m.port}", t, servos)
         elif name == "HIL_ACTUATOR_CONTROLS":
             v.add("controls", t, tuple(m.controls))
         elif name == "HIGHRES_IMU":
@@ -1162,8 +1162,8 @@ class _TlogReader:
                 else:
                     out.scalars(i, "actuators", kind, t, rows, [f"out {k} µs" for k in range(n)])
         if v.events.t:
-            t, rows = np.asarray(v.events.t, dtype=np.int64), v.events.rows
-            out.text(i, t, [e[0] for e in rows], [e[1] for e in rows])
+            t, events = np.asarray(v.events.t, dtype=np.int64), v.events.rows
+            out.text(i, t, [e[0] for e in events], [e[1] for e in events])
             v.events = _Rows()
         if not final:
             return

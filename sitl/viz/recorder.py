@@ -807,6 +807,16 @@ class EventLogHandler(logging.Handler):
             self.handleError(record)
 
 
+def _armed_flag(server: Any) -> Callable[[], bool]:
+    """A VehicleServer's public `armed` flag as the recorder's per-step poll (a bool: the cheap
+    path of `FlightRecorder._armed_now`)."""
+
+    def armed() -> bool:
+        return bool(server.armed)
+
+    return armed
+
+
 def record_fleet(fleet: Any, recording: Any) -> list[FlightRecorder]:
     """A recorder per vehicle of a `sitl.link.fleet.Fleet` (entities `vehicle_i`, side by side in
     one recording): the link's log lines about each vehicle (lockstep stalls and resumptions,
@@ -816,9 +826,7 @@ def record_fleet(fleet: Any, recording: Any) -> list[FlightRecorder]:
     several = len(fleet.worlds) > 1
     try:
         for i, (world, server) in enumerate(zip(fleet.worlds, fleet.servers, strict=True)):
-            recorder = FlightRecorder(
-                world, recording, index=i, armed=lambda s=server: s.armed, legend_with_vehicle=several
-            )
+            recorder = FlightRecorder(world, recording, index=i, armed=_armed_flag(server), legend_with_vehicle=several)
             recorder.capture_logs("sitl", prefix=server.label)
             recorder.event(f"{server.label} on {fleet.endpoints[i].address}")
             recorders.append(recorder)
