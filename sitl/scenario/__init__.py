@@ -1,0 +1,18 @@
+"""Scripted SITL runs: a timeline of commands, faults and environment changes at exact sim times
+or on conditions, and checks over ground truth and sensor data — for the built-in controller, a
+harness controller or PX4 through the bridge.
+
+Contract used by the pytest plugin, `sitl test` and the sweeps (implemented in this package):
+
+    load(path) -> Scenario                       # a TOML (or YAML) scenario file
+    Scenario(...)                                # the same model from Python
+    Scenario.with_overrides({"wind.speed": 5.0}) -> Scenario   # dotted keys into the file model
+    Scenario.replace(seed=3) -> Scenario
+    Scenario.run(seed=None, record=None, record_on_failure=None, progress=None) -> ScenarioResult
+    Scenario.start(seed=None, record=None) -> ScenarioRun      # pause / step N / inspect / resume
+    ScenarioResult, CheckFailure                 # sitl.scenario.result
+"""
+
+from .result import CheckFailure, ScenarioResult
+
+__all__ = ["CheckFailure", "ScenarioResult"]
