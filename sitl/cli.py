@@ -285,7 +285,7 @@ def run(args: argparse.Namespace) -> int:
         if args.standalone or args.demo:
             raise ConfigError("--autopilot/--harness", "", "not with --standalone or --demo", "both given")
         return serve(args)
-    if args.standalone:  # TODO(issue 6): the default once the stack lands; --demo then selects the demo
+    if not args.demo:  # the standalone vehicle is the default: `sitl run` alone waits for ground stations
         from sitl.cli_standalone import run_standalone
 
         return run_standalone(args)

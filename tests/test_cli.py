@@ -52,8 +52,8 @@ def test_px4_params_formats() -> None:
     [
         (("vehicle", "show", "nope"), "sitl: error: nope: expected a shipped vehicle name"),
         (("vehicle", "show", "/no/such/file.toml"), "file not found"),
-        (("run", "--speed", "-3"), "--speed: expected a positive number or 'max', got '-3'"),
-        (("run", "--speed", "fast"), "--speed: expected a positive number or 'max', got 'fast'"),
+        (("run", "--demo", "--speed", "-3"), "--speed: expected a positive number or 'max', got '-3'"),
+        (("run", "--demo", "--speed", "fast"), "--speed: expected a positive number or 'max', got 'fast'"),
         (("run", "--vehicle", "nope"), "nope: expected a shipped vehicle name"),
     ],
 )
@@ -74,7 +74,7 @@ def test_a_malformed_vehicle_file_names_file_key_and_values(tmp_path: Path) -> N
 
 
 def test_run_flies_the_demonstration() -> None:
-    result = sitl("run", "--speed", "max", "--duration", "16", "--altitude", "3")
+    result = sitl("run", "--demo", "--speed", "max", "--duration", "16", "--altitude", "3")
     assert result.returncode == 0, result.stderr
     rows = [line.split() for line in result.stdout.splitlines() if line.strip()[:1].isdigit()]
     altitudes = [float(r[1]) for r in rows]

@@ -332,7 +332,10 @@ def test_a_recording_ended_by_an_exception_reads_back_and_verifies(tmp_path: Pat
 def test_ctrl_c_ends_the_recording_cleanly(tmp_path: Path) -> None:
     path = tmp_path / "interrupted.rrd"
     process = subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "run", "--speed", "1", "--duration", "60", "--rerun", f"save:{path}"],
+        [
+            *(sys.executable, "-m", "sitl.cli", "run", "--demo", "--speed", "1", "--duration", "60"),
+            *("--rerun", f"save:{path}"),
+        ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -376,7 +379,10 @@ def test_same_seed_same_recording(tmp_path: Path) -> None:
 def test_sitl_run_rerun_save_writes_a_readable_file(tmp_path: Path) -> None:
     path = tmp_path / "demo.rrd"
     done = subprocess.run(
-        [sys.executable, "-m", "sitl.cli", "run", "--speed", "max", "--duration", "4", "--rerun", f"save:{path}"],
+        [
+            *(sys.executable, "-m", "sitl.cli", "run", "--demo", "--speed", "max", "--duration", "4"),
+            *("--rerun", f"save:{path}"),
+        ],
         capture_output=True,
         text=True,
         timeout=120,
