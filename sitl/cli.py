@@ -531,6 +531,12 @@ def build_parser() -> argparse.ArgumentParser:
     add_import_arguments(p)
     p.set_defaults(func=run_import)
 
+    from sitl.scenario.cli_sweep import add_sweep_command
+    from sitl.scenario.cli_test import add_test_command
+
+    add_test_command(sub)  # `sitl test PATH…`: scenario files, summary table, JUnit XML
+    add_sweep_command(sub)  # `sitl sweep SCENARIO …`: Monte Carlo over seeds and parameters
+
     vehicle = sub.add_parser("vehicle", help="inspect vehicle definitions").add_subparsers(dest="action")
     p = vehicle.add_parser("list", help="shipped vehicles")
     p.set_defaults(func=vehicle_list)

@@ -1,0 +1,16 @@
+"""`sitl test`: (being built for issue 7)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def add_test_command(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("test", help="(issue 7, not built yet)")
+    p.set_defaults(func=_not_yet)
+
+
+def _not_yet(_: argparse.Namespace) -> int:
+    print("sitl: error: `sitl test` is not built yet", file=sys.stderr)
+    return 2
