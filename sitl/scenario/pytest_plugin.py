@@ -1,0 +1,1 @@
+"""pytest plugin for mavsitl scenarios (being built for issue 7)."""
