@@ -57,21 +57,33 @@ class Entry:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
+SCENARIO_ONLY_KEYS = frozenset(
+    ("events", "checks", "duration", "controller", "estimator", "initial", "params", "wind", "home", "rate_hz")
+)
+
+
 def _is_scenario_data(data: Any) -> bool:
     """Whether parsed file content is a scenario, not a vehicle/mixer/fleet file that shares a
     directory with scenarios: a directory search must not report `configs/iris.toml` as broken.
 
-    A scenario file has a `[scenario]` table, or top-level `timeline`/`checks` (the parts only a
-    scenario has)."""
+    A scenario has a timeline (`events`) or `checks`; failing that, a key only scenarios have
+    (`duration`, `controller`, `wind`…) and no key of a vehicle or mixer file (`rotor`, `body`,
+    `rotors`…)."""
     if not isinstance(data, dict):
         return False
-    return isinstance(data.get("scenario"), dict) or any(k in data for k in ("timeline", "checks", "check"))
+    if isinstance(data.get("events"), list) or isinstance(data.get("checks"), list):
+        return True
+    vehicle_keys = {"rotor", "body", "mixer", "command", "aero", "battery", "sensors", "rotors", "info"}
+    return bool(SCENARIO_ONLY_KEYS & data.keys()) and not (vehicle_keys & data.keys())
+
+
+_MEANT_AS_SCENARIO = re.compile(r"^\s*(\[\[\s*(events|checks)\s*\]\]|(events|checks)\s*[:=])", re.M)
 
 
 def _sniff(path: Path) -> bool:
     """A file met in a directory search is a scenario if it parses as one; a file that does not
     parse at all is still offered (so a broken scenario is reported, not skipped silently) when its
-    name or text says it is meant to be one."""
+    text says it is meant to be one (an `[[events]]` or `[[checks]]` table)."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
@@ -84,9 +96,9 @@ def _sniff(path: Path) -> bool:
 
             data = yaml.safe_load(text)
     except ImportError:
-        return bool(re.search(r"^\s*(scenario|timeline|checks)\s*:", text, re.M))
+        return bool(_MEANT_AS_SCENARIO.search(text))
     except Exception:  # unparsable: offer it if it looks like it was meant to be a scenario
-        return bool(re.search(r"^\s*\[+\s*(scenario|timeline|checks)\b|^\s*(scenario|timeline|checks)\s*:", text, re.M))
+        return bool(_MEANT_AS_SCENARIO.search(text))
     return _is_scenario_data(data)
 
 
