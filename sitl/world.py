@@ -22,6 +22,8 @@ from sitl.simulation import Simulation
 from sitl.vehicle import Vehicle, load_vehicle
 
 Observer = Callable[["World"], None]
+CommandFilter = Callable[["World", Any], Any]  # (world, actuators) -> actuators the physics gets
+ReadingFilter = Callable[["World", Readings], Readings]  # (world, readings) -> what the autopilot gets
 
 
 class World:
@@ -45,6 +47,9 @@ class World:
         **simulation: Any,
     ) -> None:
         self._observers: list[Observer] = list(observers)
+        # fault layers (scenarios): empty lists cost nothing; see add_command_filter/add_reading_filter
+        self._command_filters: list[CommandFilter] = []
+        self._reading_filters: list[ReadingFilter] = []
         self.vehicle = load_vehicle(vehicle, overrides)
         self.environment = environment or EnvironmentConfig()
         params = self.vehicle.params()
@@ -83,6 +88,24 @@ class World:
         if fn in self._observers:
             self._observers.remove(fn)
 
+    def add_command_filter(self, fn: CommandFilter) -> CommandFilter:
+        """Pass every step's actuator commands through `fn(world, actuators)` before the physics
+        (a stuck actuator); whoever commands (built-in stack, harness, PX4) is unaware of it."""
+        self._command_filters.append(fn)
+        return fn
+
+    def add_reading_filter(self, fn: ReadingFilter) -> ReadingFilter:
+        """Pass every step's readings through `fn(world, readings)` before observers, links and
+        estimators see them (sensor faults: failure, freeze, bias, extra noise)."""
+        self._reading_filters.append(fn)
+        return fn
+
+    def remove_filter(self, fn: Any) -> None:
+        """Stop applying a command or reading filter (no error when it is not attached)."""
+        for filters in (self._command_filters, self._reading_filters):
+            if fn in filters:
+                filters.remove(fn)
+
     @property
     def time_us(self) -> int:
         return self.sim.time_us
@@ -112,12 +135,17 @@ class World:
         self.wind = self.wind_model.sample(
             self.sim.time_us, self.sim.dt_us * 1e-6, s.position, s.velocity, self._ground_down
         )
+        if self._command_filters and actuators is not None:
+            for f in self._command_filters:
+                actuators = f(self, actuators)
         density = None
         if self._density_scaling:
             density = atmosphere.density(self.environment.home.altitude_m - s.position[:, 2])
         self.sim.step(actuators, rotor_speeds=rotor_speeds, wind=self.wind, air_density=density)
         self.last_truth = self.truth()
         self.readings = self.sensors.update(self.last_truth)
+        for rf in self._reading_filters:
+            self.readings = rf(self, self.readings)
         for fn in self._observers:
             fn(self)
         return self.readings

@@ -1,0 +1,157 @@
+"""Who flies a scenario: the built-in stack, a harness controller in process, or PX4.
+
+A pilot owns the control half of a step and the scenario's commands:
+`step(run)` advances the world by exactly one step, `command(run, name, args) -> str` carries out
+arm/takeoff/goto/… and says what came of it, `armed` and `mode` are what checks see.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from sitl.control.interface import MissionItem, Mode, Setpoint
+from sitl.control import mission as M
+
+FRAME_LOCAL_NED = 1
+FRAME_MISSION = 2
+FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+
+
+def make_pilot(run: Any) -> Any:
+    kind = run.spec.controller.kind
+    if kind == "builtin":
+        return BuiltinPilot(run)
+    if kind == "harness":
+        from .harness import HarnessPilot
+
+        return HarnessPilot(run)
+    if kind == "px4":
+        from .px4 import Px4Pilot
+
+        return Px4Pilot(run)
+    raise ValueError(f"unknown controller {kind!r}")
+
+
+def mission_items(run: Any, args: dict[str, Any]) -> list[MissionItem]:
+    """A scenario `mission` command as MISSION_ITEM_INTs: [speed], [takeoff], waypoints, end."""
+    items: list[MissionItem] = []
+
+    def add(**kw: Any) -> None:
+        items.append(MissionItem(seq=len(items), **kw))
+
+    if args.get("speed"):
+        add(frame=FRAME_MISSION, command=M.DO_CHANGE_SPEED, param1=1.0, param2=float(args["speed"]), param3=-1.0)
+    points = args["waypoints"]
+
+    def item_at(point: dict[str, Any], command: int, hold: float = 0.0) -> None:
+        if "ned" in point:
+            n, e, d = point["ned"]
+            add(frame=FRAME_LOCAL_NED, command=command, param1=hold, x=float(n), y=float(e), z=float(d),
+                param4=math.nan)
+        else:
+            add(frame=FRAME_GLOBAL_RELATIVE_ALT_INT, command=command, param1=hold, x=point["lat"], y=point["lon"],
+                z=point["alt"], param4=math.nan)
+
+    if args.get("takeoff", True):
+        item_at(points[0], M.NAV_TAKEOFF)
+    for p in points:
+        item_at(p, M.NAV_WAYPOINT, float(args.get("hold_s", 0.0)))
+    end = args.get("end", "land")
+    if end == "land":
+        item_at(points[-1], M.NAV_LAND)
+    elif end == "rtl":
+        add(frame=FRAME_MISSION, command=M.NAV_RETURN_TO_LAUNCH)
+    return items
+
+
+def offboard_setpoint(args: dict[str, Any]) -> Setpoint:
+    yaw = args.get("yaw_deg")
+    return Setpoint(
+        position=np.asarray(args["position"], dtype=float) if "position" in args else None,
+        velocity=np.asarray(args["velocity"], dtype=float) if "velocity" in args and "position" not in args else None,
+        yaw=math.radians(yaw) if yaw is not None else None,
+    )
+
+
+class BuiltinPilot:
+    """The built-in flight stack on the scenario's estimator ("truth" or "filter"), as the
+    standalone vehicle runs it, with the scenario's commands as its API calls."""
+
+    def __init__(self, run: Any) -> None:
+        from sitl.control import FlightStack, make_estimator
+
+        world = run.world
+        self.stack = FlightStack(world.vehicle, world.environment.home, params=run.spec.params)
+        if np.any(run.home_ned[:2]):
+            self.stack.set_home(np.array([run.home_ned[0], run.home_ned[1], float(world.state.position[0, 2])]))
+        self.estimator = make_estimator(run.spec.estimator, world, 0)
+        self.estimate = self.estimator.update(world)
+        self.stack.drain_events()
+
+    @property
+    def armed(self) -> bool:
+        return bool(self.stack.armed)
+
+    @property
+    def mode(self) -> str:
+        return self.stack.mode.value
+
+    def setpoint_ned(self) -> Any:
+        sp = self.stack.setpoint()
+        return None if sp.position is None else sp.position
+
+    def step(self, run: Any) -> None:
+        world = run.world
+        t = world.time_us
+        actuators = self.stack.update(t, self.estimate, run.battery())
+        world.step(actuators=actuators)
+        self.estimate = self.estimator.update(world)
+        for event in self.stack.drain_events():
+            run._note("stack", event.text)
+            if event.kind == "mode" and self.stack.mode in (Mode.LAND, Mode.RTL):
+                run.metrics.landing_started(world.time_us)
+
+    def command(self, run: Any, name: str, a: dict[str, Any]) -> str:
+        s = self.stack
+        if name == "arm":
+            o = s.arm(a.get("force", False))
+        elif name == "disarm":
+            o = s.disarm(a.get("force", False))
+        elif name == "takeoff":
+            o = s.takeoff(a.get("altitude"))
+        elif name == "land":
+            o = s.land()
+        elif name == "rtl":
+            o = s.return_to_launch()
+        elif name == "hold":
+            o = s.hold()
+        elif name == "goto":
+            yaw = a.get("yaw_deg")
+            o = s.goto(run.ned_of(a["position"]), math.radians(yaw) if yaw is not None else None, a.get("speed"))
+        elif name == "mission":
+            o = s.upload_mission(mission_items(run, a))
+            if o.accepted and a.get("start", True):
+                o = s.start_mission()
+        elif name == "setpoint":
+            sp = offboard_setpoint(a)
+            run._streams.clear()
+            o = s.set_offboard_setpoint(sp, run.time_us)
+            if o.accepted:
+                stream_s = float(a.get("stream_s", 0.0))
+                run.stream(run.time_us + round(stream_s * 1e6) if stream_s > 0 else run.end_us + 1, sp)
+                if s.mode != Mode.OFFBOARD:
+                    o = s.set_mode(Mode.OFFBOARD)
+        elif name == "set_param":
+            o = s.parameters.set(a["param"], a["value"])
+        else:
+            return f"unsupported command {name!r}"
+        return "accepted" if o.accepted else f"{o.result.name.lower()}: {o.reason}"
+
+    def stream_setpoint(self, run: Any, sp: Setpoint) -> None:
+        self.stack.set_offboard_setpoint(sp, run.time_us)
+
+    def close(self) -> None:
+        """Nothing to release."""

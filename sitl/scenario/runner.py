@@ -1,0 +1,438 @@
+"""`ScenarioRun`: one scenario with one seed, stepped in process on sim time only.
+
+Each step, in order (the standalone vehicle's order, `sitl.standalone`):
+
+1. the controller turns the current estimate (built-in stack) or observation (harness) into
+   actuator commands — PX4 instead answers the lockstep server's sensors over TCP;
+2. the world steps (command filters → physics → sensors → reading filters → observers);
+3. the estimator reads the new readings;
+4. the run *ticks* at the new time t: a `Snapshot` of truth, mode and estimate; metrics and
+   checks observe it; conditions are evaluated (an event fires at t + delay); then every event
+   due at t fires, so a command `at = 12.0` acts on the step that starts at exactly 12.000000 s.
+
+Nothing here reads a wall clock: the same scenario and seed give the same bits.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import shutil
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sitl.config import ConfigError
+from sitl.control.interface import Battery, Setpoint
+from sitl.env.geodesy import geodetic_to_ned
+
+from . import faults as F
+from .checks import Metrics, make_check
+from .conditions import Snapshot
+from .model import EventSpec, Parsed
+from .result import CheckFailure, ScenarioResult
+
+Progress = Callable[[float], None]
+
+
+@dataclass
+class LogEntry:
+    """One line of the run's log: an event fired or cleared, a command's outcome, a stack event."""
+
+    time_s: float
+    kind: str  # "event", "clear", "command", "stack", "error"
+    text: str
+
+
+class ScenarioRun:
+    """A scenario being run: step it, inspect it, resume it, finish it.
+
+    >>> run = scenario.start(seed=1)          # doctest: +SKIP
+    >>> run.run_until(12.0)                   # sim seconds
+    >>> run.world.state.position, run.stack.mode
+    >>> run.step(250)                         # one more second at 250 Hz
+    >>> result = run.finish()
+
+    `pause()` (from a progress callback, a condition event `command = "pause"`, or another
+    thread) makes `resume()`/`run_until()` stop at the next step boundary; `resume()` continues
+    to the end or the next pause; `finish()` always runs to the end and judges the checks.
+    """
+
+    def __init__(self, parsed: Parsed, *, seed: int | None = None, record: str | Path | None = None,
+                 progress: Progress | None = None, overrides: dict[str, Any] | None = None,
+                 source_data: dict[str, Any] | None = None) -> None:
+        from sitl.world import World
+
+        self.spec = parsed
+        self.seed = parsed.seed if seed is None else int(seed)
+        self.overrides = dict(overrides or {})
+        self.progress = progress
+        self.log: list[LogEntry] = []
+        self._paused = False
+        self._finished: ScenarioResult | None = None
+        self.error: str | None = None
+        self.dt_us = parsed.dt_us
+        self.end_us = parsed.duration_us
+        self.world = World(parsed.vehicle, 1, seed=self.seed, environment=parsed.environment, dt_us=parsed.dt_us,
+                           overrides=parsed.vehicle_overrides or None)
+        self.world.reset(**parsed.initial)
+        self.vehicle = self.world.vehicle
+        start = np.array(parsed.initial.get("position", [0.0, 0.0, 0.0]), dtype=float)
+        ground = float(self.world.last_truth.ground_down[0])
+        self.home_ned = np.array([start[0], start[1], ground])
+        self.sensor_layer = F.SensorLayer(self.world)
+        self.battery_shared: dict[str, float] = {"voltage_drop": 0.0}
+        self.metrics = Metrics()
+        self.checks = [make_check(c) for c in parsed.checks]
+        self._pending_at: list[tuple[int, int, int, EventSpec]] = []  # (time, order, kind 0 fire/1 clear, spec)
+        self._order = 0
+        self._waiting: list[EventSpec] = [e for e in parsed.events if e.when is not None]
+        self._active: dict[int, F.Active] = {}
+        self._until: list[tuple[EventSpec, F.Active]] = []
+        self._streams: list[tuple[int, Setpoint]] = []  # offboard setpoints streamed until t
+        for e in parsed.events:
+            if e.at_us is not None:
+                self._push(e.at_us, 0, e)
+        self.recorder: Any = None
+        self.recording_handle: Any = None
+        self.recording_path: Path | None = Path(record) if record is not None else None
+        self.pilot = self._make_pilot()
+        if self.recording_path is not None:
+            self._open_recording(self.recording_path)
+        self.snapshot = Snapshot()
+        self._tick()
+
+    # --- public -----------------------------------------------------------------------------
+    @property
+    def time_us(self) -> int:
+        return int(self.world.time_us)
+
+    @property
+    def time_s(self) -> float:
+        return self.world.time_us * 1e-6
+
+    @property
+    def stack(self) -> Any:
+        """The built-in flight stack (None for a harness or PX4 controller)."""
+        return getattr(self.pilot, "stack", None)
+
+    @property
+    def estimate(self) -> Any:
+        return getattr(self.pilot, "estimate", None)
+
+    @property
+    def done(self) -> bool:
+        return self.time_us >= self.end_us or self.error is not None
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    def pause(self) -> None:
+        """Stop `resume`/`run_until` at the next step boundary (callable from a callback)."""
+        self._paused = True
+
+    def step(self, n: int = 1) -> ScenarioRun:
+        """Exactly `n` steps (fewer at the end of the scenario); ignores pauses."""
+        for _ in range(int(n)):
+            if self.done:
+                break
+            self._step_once()
+        return self
+
+    def run_until(self, t_s: float) -> ScenarioRun:
+        """Step until sim time t_s (on a step), the end, or a pause."""
+        target = min(int(round(t_s * 1e6 / self.dt_us)) * self.dt_us, self.end_us)
+        self._paused = False
+        while self.time_us < target and not self.done and not self._paused:
+            self._step_once()
+        return self
+
+    def resume(self) -> ScenarioRun:
+        """Continue to the end of the scenario or the next pause."""
+        return self.run_until(self.end_us * 1e-6)
+
+    def finish(self) -> ScenarioResult:
+        """Run to the end (whatever pauses), judge the checks, close the recording."""
+        if self._finished is not None:
+            return self._finished
+        try:
+            while not self.done:
+                self._step_once()
+        except Exception as e:  # a crash in a harness, a bad fault argument: a result, not a traceback
+            self._fail(e)
+        result = self._result()
+        self._finished = result
+        self._close()
+        return result
+
+    def close(self) -> None:
+        """Release sockets, threads and the recording without judging (an abandoned run)."""
+        self._close()
+
+    # --- the step ---------------------------------------------------------------------------
+    def _step_once(self) -> None:
+        try:
+            self.pilot.step(self)
+        except Exception as e:
+            self._fail(e)
+            return
+        self._tick()
+
+    def _fail(self, e: BaseException) -> None:
+        if self.error is None:
+            kind = "ConfigError" if isinstance(e, ConfigError) else type(e).__name__
+            self.error = f"{kind}: {e} (at t = {self.time_s:.3f} s)"
+            self.log.append(LogEntry(self.time_s, "error", self.error))
+
+    def battery(self) -> Battery:
+        sim = self.world.sim
+        has = self.vehicle.battery is not None
+        return Battery(
+            float(sim.outputs.battery_voltage[0]) - self.battery_shared["voltage_drop"],
+            float(sim.outputs.battery_current[0]),
+            float(sim.state.state_of_charge[0]) if has else math.nan,
+        )
+
+    def _tick(self) -> None:
+        """After a step (and once at t = 0): observe, evaluate conditions, fire due events."""
+        t = self.time_us
+        snap = self.snapshot = self._snapshot()
+        self.metrics.observe(snap, t)
+        for c in self.checks:
+            c.observe(snap, t, self.metrics)
+        if self._waiting:
+            for e in list(self._waiting):
+                try:
+                    hit = e.when(snap) if e.when is not None else False
+                except Exception as err:
+                    raise RuntimeError(f"events.{e.index}.when {e.when.text if e.when else ''!r}: {err}") from err
+                if hit:
+                    self._waiting.remove(e)
+                    self._push(t + e.delay_us, 0, e)
+        for e, active in list(self._until):
+            if e.until is not None and e.until(snap):
+                self._until.remove((e, active))
+                self._clear(e)
+        while self._pending_at and self._pending_at[0][0] <= t:
+            _, _, kind, e = heapq.heappop(self._pending_at)
+            if kind == 0:
+                self._fire(e)
+            else:
+                self._clear(e)
+        for until, sp in list(self._streams):
+            if t > until:
+                self._streams.remove((until, sp))
+            else:
+                self.pilot.stream_setpoint(self, sp)
+        if self.progress is not None:
+            self.progress(min(1.0, t / self.end_us))
+
+    def _push(self, time_us: int, kind: int, e: EventSpec) -> None:
+        heapq.heappush(self._pending_at, (time_us, self._order, kind, e))
+        self._order += 1
+
+    def _describe(self, e: EventSpec) -> str:
+        if e.label:
+            return e.label
+        args = ", ".join(f"{k}={v}" for k, v in e.args.items() if v is not None)
+        return f"{e.action} {e.name}" + (f" ({args})" if args else "")
+
+    def _fire(self, e: EventSpec) -> None:
+        text = self._describe(e)
+        self._note("event", f"events.{e.index}: {text}")
+        if e.action == "command":
+            if e.name == "pause":
+                self.pause()
+                return
+            if e.name in ("land", "rtl"):
+                self.metrics.landing_started(self.time_us)
+            outcome = self.pilot.command(self, e.name, e.args)
+            self._note("command", f"{e.name}: {outcome}")
+            return
+        active = self._apply(e, text)
+        self._active[e.index] = active
+        if e.duration_us is not None:
+            self._push(self.time_us + e.duration_us, 1, e)
+        if e.until is not None:
+            self._until.append((e, active))
+
+    def _apply(self, e: EventSpec, text: str) -> F.Active:
+        w, a = self.world, e.args
+        if e.action == "environment":
+            return F.WindChange(text, w, e.name, a, e.index)
+        if e.name == "motor":
+            return F.MotorFault(text, w, a["rotor"], a["efficiency"])
+        if e.name == "actuator":
+            return F.StuckActuator(text, w, a["channel"], a["value"])
+        if e.name == "sensor":
+            return F.SensorFault(text, self.sensor_layer, a["sensor"], a["mode"], a["instance"], a, e.index)
+        if e.name == "gps":
+            return F.GpsFault(text, w, self.sensor_layer, a, e.index)
+        if e.name == "mag_disturbance":
+            return F.SensorFault(text, self.sensor_layer, "mag", "disturbance", None, a, e.index)
+        if e.name == "battery":
+            return F.BatteryFault(text, w, a, self.battery_shared)
+        raise ValueError(f"unknown fault {e.name!r}")
+
+    def _clear(self, e: EventSpec) -> None:
+        active = self._active.pop(e.index, None)
+        if active is None:
+            return
+        active.clear()
+        self._until = [(x, a) for x, a in self._until if x.index != e.index]
+        self._note("clear", f"events.{e.index}: cleared {active.text}")
+
+    def _note(self, kind: str, text: str) -> None:
+        self.log.append(LogEntry(self.time_s, kind, text))
+        if self.recorder is not None:
+            level = "WARN" if kind in ("event", "clear") else "ERROR" if kind == "error" else "INFO"
+            self.recorder.event(text, level)
+
+    # --- what checks and conditions see -----------------------------------------------------
+    def _snapshot(self) -> Snapshot:
+        s = self.world.state
+        p = s.position[0]
+        v = s.velocity[0]
+        w, x, y, z = (float(c) for c in s.attitude[0])
+        cos_tilt = 1.0 - 2.0 * (x * x + y * y)
+        tilt = math.degrees(math.acos(max(-1.0, min(1.0, cos_tilt))))
+        yaw = math.degrees(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+        pn, pe, pd = float(p[0]), float(p[1]), float(p[2])
+        vn, ve, vd = float(v[0]), float(v[1]), float(v[2])
+        ground = float(self.world.last_truth.ground_down[0])
+        wind = self.world.wind[0] if self.world.wind.ndim == 2 else self.world.wind
+        est = self.estimate
+        err = 0.0
+        valid = True
+        if est is not None:
+            valid = bool(est.valid)
+            d = np.asarray(est.position, dtype=float) - p
+            err = float(math.sqrt(float(d @ d))) if np.all(np.isfinite(d)) else math.inf
+        gps = self.world.readings.gps
+        fix = self._gps_fix if gps is None else int(gps.fix_type[0])
+        self._gps_fix = fix
+        battery = self.battery()
+        return Snapshot(
+            t=self.time_s,
+            altitude=-(pd - float(self.home_ned[2])),
+            agl=ground - pd,
+            north=pn, east=pe, down=pd,
+            speed=math.sqrt(vn * vn + ve * ve + vd * vd),
+            ground_speed=math.hypot(vn, ve),
+            climb_rate=-vd,
+            tilt=tilt,
+            yaw=yaw,
+            home_distance=math.hypot(pn - self.home_ned[0], pe - self.home_ned[1]),
+            armed=bool(self.pilot.armed),
+            landed=bool(s.landed[0]),
+            mode=str(self.pilot.mode),
+            battery=battery.remaining,
+            voltage=battery.voltage_v,
+            wind_speed=float(math.sqrt(float(np.dot(wind, wind)))),
+            estimate_valid=valid,
+            estimate_error=err,
+            gps_fix=fix,
+        )
+
+    _gps_fix = 3
+
+    def ned_of(self, point: dict[str, Any]) -> np.ndarray:
+        """A command's position: [n, e, d] NED m as given, or {lat, lon, alt (m above home)}."""
+        if "ned" in point:
+            return np.asarray(point["ned"], dtype=float)
+        home = self.world.environment.home
+        ned = geodetic_to_ned(np.array(point["lat"]), np.array(point["lon"]),
+                              np.array(home.altitude_m + point["alt"]), home)
+        return np.asarray(ned, dtype=float).reshape(3)
+
+    def stream(self, until_us: int, sp: Setpoint) -> None:
+        self._streams.append((until_us, sp))
+
+    # --- controller, recording, result ------------------------------------------------------
+    def _make_pilot(self) -> Any:
+        from .pilots import make_pilot
+
+        return make_pilot(self)
+
+    def _open_recording(self, path: Path) -> None:
+        from sitl.viz.recorder import FlightRecorder
+        from sitl.viz.sinks import Recording
+
+        self.recording_handle = Recording([f"save:{path}"], name=f"scenario {self.spec.name} (seed {self.seed})")
+        armed = (lambda: bool(self.pilot.armed))
+        self.recorder = FlightRecorder(self.world, self.recording_handle, armed=armed, attach=True)
+        self.recorder.event(f"scenario {self.spec.name}, seed {self.seed}")
+        if hasattr(self.pilot, "setpoint_ned"):
+            def setpoint(world: Any) -> None:
+                target = self.pilot.setpoint_ned()
+                if target is not None:
+                    self.recorder.set_setpoint(target)
+
+            self.world.add_observer(setpoint)
+
+    def _close(self) -> None:
+        try:
+            self.pilot.close()
+        except Exception:
+            pass
+        if self.recorder is not None:
+            for f in self._result_failures_for_log():
+                self.recorder.event(f"FAILED {f.message}", "ERROR")
+            self.recorder.close()
+            self.recording_handle.close()
+            self.recorder = None
+
+    def _result_failures_for_log(self) -> list[CheckFailure]:
+        return list(self._finished.failures) if self._finished is not None else []
+
+    def failures(self) -> list[CheckFailure]:
+        """The checks judged as if the run ended now."""
+        out = []
+        for c in self.checks:
+            f = c.verdict(self.time_us, self.metrics)
+            if f is not None:
+                out.append(f)
+        return out
+
+    def _result(self) -> ScenarioResult:
+        failures = self.failures()
+        metrics = self.metrics.as_dict()
+        return ScenarioResult(
+            name=self.spec.name,
+            seed=self.seed,
+            passed=self.error is None and not failures,
+            failures=failures,
+            metrics=metrics,
+            overrides=dict(self.overrides),
+            sim_time_s=self.time_s,
+            recording=self.recording_path,
+            error=self.error,
+        )
+
+
+def keep_recording_on_failure(result: ScenarioResult, temporary: Path, directory: Path) -> ScenarioResult:
+    """Move a temporary recording into `directory` when the run failed, else delete it."""
+    if result.passed:
+        temporary.unlink(missing_ok=True)
+        result.recording = None
+        return result
+    directory.mkdir(parents=True, exist_ok=True)
+    target = directory / f"{_safe(result.name)}-seed{result.seed}.rrd"
+    shutil.move(str(temporary), target)
+    result.recording = target
+    return result
+
+
+def temporary_recording() -> Path:
+    handle = tempfile.NamedTemporaryFile(prefix="sitl-scenario-", suffix=".rrd", delete=False)
+    handle.close()
+    return Path(handle.name)
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name) or "scenario"
