@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import shutil
 import socket
 import sys
 import time
@@ -77,13 +78,13 @@ def _is_scenario_data(data: Any) -> bool:
     return bool(SCENARIO_ONLY_KEYS & data.keys()) and not (vehicle_keys & data.keys())
 
 
-_MEANT_AS_SCENARIO = re.compile(r"^\s*(\[\[\s*(events|checks)\s*\]\]|(events|checks)\s*[:=])", re.M)
+_MEANT_AS_SCENARIO = re.compile(r"^\s*(\[\[?\s*(events|checks)\b|(events|checks|duration)\s*[:=])", re.M)
 
 
 def _sniff(path: Path) -> bool:
     """A file met in a directory search is a scenario if it parses as one; a file that does not
     parse at all is still offered (so a broken scenario is reported, not skipped silently) when its
-    text says it is meant to be one (an `[[events]]` or `[[checks]]` table)."""
+    text says it is meant to be one (an `[[events]]`/`[[checks]]` table, a `duration`)."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
@@ -188,49 +189,33 @@ def _duration_s(scenario: Any) -> float | None:
 
 
 class _Bar:
-    """A tqdm bar over one scenario's sim time (on a terminal only: logs in CI stay clean), fed by
-    the runner's `progress` callback."""
+    """A tqdm bar over one scenario's sim time (on a terminal only, so CI logs stay clean), fed by
+    the runner's `progress(fraction)` callback, which comes every step: the bar is only touched
+    when it would move by a visible amount."""
 
     def __init__(self, label: str, total_s: float | None, stream: IO[str], enabled: bool) -> None:
         self._bar: Any = None
+        self._total = float(total_s or 1.0)
+        self._shown = 0.0
         if enabled:
             from tqdm import tqdm
 
             self._bar = tqdm(
-                total=round(total_s, 3) if total_s else None,
+                total=round(self._total, 3),
                 desc=label,
-                unit=" sim s",
                 file=stream,
                 leave=False,
                 dynamic_ncols=True,
-                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]"
-                if total_s
-                else None,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s [{elapsed}<{remaining}]",
             )
-        self._done = 0.0
 
-    def __call__(self, *args: Any, **_: Any) -> None:
-        """`progress(sim_time_s[, total_s])`, or an object with `.sim_time_s`/`.time_s`: whichever
-        the runner sends, the bar follows sim time."""
-        if self._bar is None or not args:
+    def __call__(self, fraction: float) -> None:
+        if self._bar is None:
             return
-        now = args[0]
-        if not isinstance(now, int | float):
-            now = getattr(now, "sim_time_s", getattr(now, "time_s", None))
-            if now is None:
-                return
-        if len(args) > 1 and isinstance(args[1], int | float) and args[1] > 0 and self._bar.total is None:
-            self._bar.total = round(float(args[1]), 3)
-        now = float(now)
-        if now > self._done:
-            self._bar.update(round(now - self._done, 3))
-            self._done = now
-
-    def write(self, line: str, stream: IO[str]) -> None:
-        if self._bar is not None:
-            self._bar.write(line, file=stream)
-        else:
-            print(line, file=stream, flush=True)
+        now = min(1.0, max(0.0, float(fraction))) * self._total
+        if now - self._shown >= self._total / 200 or (fraction >= 1.0 and now > self._shown):
+            self._bar.update(now - self._shown)
+            self._shown = now
 
     def close(self) -> None:
         if self._bar is not None:
@@ -243,17 +228,21 @@ def run_entry(
     seed: int | None,
     record: str,
     record_dir: Path,
-    progress: Callable[..., Any] | None = None,
+    progress: Callable[[float], Any] | None = None,
 ) -> ScenarioResult:
     """One scenario run through the contract (`Scenario.run`); an exception is an error result,
-    not a crash of the whole command, so the remaining scenarios still run."""
+    not a crash of the whole command, so the remaining scenarios still run.
+
+    `failure` hands the runner `record_on_failure=record_dir` (it records to a temporary file and
+    moves it there only if the run failed); `always` names the file itself."""
     scenario = entry.scenario
     effective_seed = seed if seed is not None else getattr(scenario, "seed", None)
-    path = recording_path(record_dir, entry.name, effective_seed)
     kwargs: dict[str, Any] = {"seed": seed, "progress": progress}
-    if record != "never":
+    if record == "always":
         record_dir.mkdir(parents=True, exist_ok=True)
-        kwargs["record" if record == "always" else "record_on_failure"] = path
+        kwargs["record"] = recording_path(record_dir, entry.name, effective_seed)
+    elif record == "failure":
+        kwargs["record_on_failure"] = record_dir
     start = time.perf_counter()
     try:
         result = scenario.run(**kwargs)
@@ -267,8 +256,6 @@ def run_entry(
         )
     if not result.wall_s:
         result.wall_s = time.perf_counter() - start
-    if result.recording is None and record != "never" and path.is_file() and (record == "always" or not result.passed):
-        result.recording = path
     return result
 
 
@@ -451,7 +438,10 @@ def test_command(args: argparse.Namespace) -> int:
     bar_on = {"always": True, "never": False}.get(args.progress, _isatty(err))
     runnable = [e for e in entries if e.load_error is None]
     seed_note = f"seed {args.seed}" if args.seed is not None else "each scenario's own seed"
-    print(f"sitl test: {len(runnable)} scenario(s), {seed_note}, recordings ({args.record}) in {record_dir}/", file=out)
+    where = {"never": "no recordings", "failure": f"recordings of failures in {record_dir}/"}.get(
+        args.record, f"recordings in {record_dir}/"
+    )
+    print(f"sitl test: {len(runnable)} scenario(s), {seed_note}, {where}", file=out)
     started = time.perf_counter()
     for i, e in enumerate(runnable, 1):
         bar = _Bar(f"[{i}/{len(runnable)}] {e.name}", _duration_s(e.scenario), err, bar_on)
@@ -472,7 +462,7 @@ def test_command(args: argparse.Namespace) -> int:
         e.result = ScenarioResult(name=e.name, seed=int(args.seed or 0), passed=False, error=e.load_error)
 
     print("", file=out)
-    print(summary_table(entries), file=out)
+    print(summary_table(entries, width=shutil.get_terminal_size((160, 24)).columns), file=out)
     results = [e.result for e in entries if e.result is not None]
     bad = [r for r in results if not r.passed or r.error]
     details = [r for r in bad if r.failures or r.recording is not None]
