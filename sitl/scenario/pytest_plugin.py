@@ -143,7 +143,7 @@ class TestRecordings:
     seed: int
     paths: list[Path] = field(default_factory=list)
     failed: bool = False
-    notes: list[str] = field(default_factory=list)
+    runs: list[Any] = field(default_factory=list)  # open ScenarioRuns (sitl_vehicle), to note a failure in
 
     def new_path(self, record_dir: Path) -> Path:
         """A fresh .rrd path for this test: the node id made filesystem-safe, numbered from the second."""
@@ -205,6 +205,7 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
         return
     if report.failed:
         state.failed = True
+        _note_failure(state, report)
         if state.paths and state.record != "never":
             footer = _footer(state.paths)
             longrepr = report.longrepr
@@ -230,6 +231,19 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
 
 
 _KEPT = pytest.StashKey[list[Path]]()
+
+
+def _note_failure(state: TestRecordings, report: pytest.TestReport) -> None:
+    """Put the failure into the event log of every recording still open (sitl_vehicle's), so the
+    viewer shows when — in sim time — the test gave up, next to what the vehicle was doing."""
+    text = report.longreprtext.strip().splitlines()
+    last = text[-1] if text else "failed"
+    for run in state.runs:
+        recorder = getattr(run, "recorder", None)
+        if recorder is None:
+            continue
+        with contextlib.suppress(Exception):  # a note must never turn a failure into an internal error
+            recorder.event(f"pytest: {state.nodeid} FAILED in {report.when}: {last[:300]}", "ERROR")
 
 
 def pytest_terminal_summary(terminalreporter: Any, config: pytest.Config) -> None:
@@ -264,10 +278,15 @@ def sitl_seed(request: pytest.FixtureRequest) -> int:
     return _state(request).seed
 
 
+VEHICLE_DURATION_S = 3600.0  # an empty scenario's end: far beyond any test, so run_until never stops short
+
+
 def _empty_scenario(vehicle: str, name: str, **kwargs: Any) -> Any:
-    """A scenario with no timeline and no checks: the test script is the timeline."""
+    """A scenario with no timeline and no checks: the test script is the timeline. The marker's
+    other keywords (`duration`, `estimator`, `wind`, `home`, `initial`…) are its fields."""
     from sitl.scenario import Scenario
 
+    kwargs.setdefault("duration", VEHICLE_DURATION_S)
     return Scenario(name=name, vehicle=vehicle, **kwargs)
 
 
@@ -280,19 +299,42 @@ def _close_run(run: Any) -> None:
             return
 
 
+READY_WITHIN_S = 10.0
+
+
+def _until_ready(run: Any) -> None:
+    """Step until the stack would arm (its estimator has an estimate: one step on truth, ≈ 0.4 s
+    on the sensor filter), so a test's first `stack.arm()` is not refused for a reason the test
+    did not choose; bounded, and a stack that never gets ready is handed over as it is."""
+    stack = run.stack
+    if stack is None:
+        return
+    limit_us = run.time_us + int(READY_WITHIN_S * 1e6)
+    while stack.prearm_failures() and not run.done and run.time_us < limit_us:
+        run.step(1)
+
+
 @pytest.fixture
 def sitl_vehicle(request: pytest.FixtureRequest) -> Iterator[Any]:
-    """A started, step-controllable run of the built-in flight stack on the marker's vehicle (iris
-    by default): `sitl_vehicle.stack.arm()`, `sitl_vehicle.run_until(5.0)`, `sitl_vehicle.world`…
-    Recorded per `--sitl-record`; closed after the test, so the recording is whole when it is kept."""
+    """A started, step-controllable run (`ScenarioRun`) of the built-in flight stack on the
+    marker's vehicle (iris by default), in an empty scenario 3600 s long: the test is the timeline.
+    `sitl_vehicle.stack.arm()`, `.stack.takeoff(5.0)`, `.run_until(12.0)`, `.step(250)`,
+    `.world.state`, `.time_s`… Handed over ready to arm (stepped until the pre-arm checks pass;
+    `@pytest.mark.sitl(ready=False)` hands it over at t = 0). Other marker keywords are scenario
+    fields (`estimator="filter"`, `wind={...}`, `duration=…`). Recorded per `--sitl-record`;
+    closed after the test, so the recording is whole when it is kept."""
     state = _state(request)
     mark = _mark_kwargs(request.node)
     vehicle = mark.pop("vehicle", "iris")
     mark.pop("seed", None)
     mark.pop("record", None)
+    ready = bool(mark.pop("ready", True))
     scenario = _empty_scenario(vehicle, name=request.node.name, **mark)
     path = _record_path(request)
     run = scenario.start(seed=state.seed, record=path)
+    state.runs.append(run)
+    if ready:
+        _until_ready(run)
     try:
         yield run
     finally:
