@@ -101,11 +101,11 @@ def _run(args: argparse.Namespace) -> int:
     output = Path(args.output) if args.output else Path(f"sweep-{scenario.name}.csv")
     batch = bool(args.batch)
     if batch:
-        from sitl.scenario.batch import BatchUnsupported, check_batchable
+        from sitl.scenario.batch import BatchUnsupportedError, check_batchable
 
         try:
             check_batchable(scenario)
-        except BatchUnsupported as e:
+        except BatchUnsupportedError as e:
             print(f"sitl sweep: --batch: {e}; running one seed per run instead", file=sys.stderr)
             batch = False
     workers = getattr(executor, "workers", 1) if not isinstance(executor, S.DaskExecutor) else 4

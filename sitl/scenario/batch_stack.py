@@ -1,0 +1,351 @@
+"""`BatchStack`: the built-in flight stack's logic for N vehicles at once, on numpy rows.
+
+`sitl.control.stack.FlightStack` is one vehicle's stateful shell around the compiled cascade; a
+batch of N would be N shells and N cascade calls per step. This class keeps the same state as
+N columns (armed, mode, land detector, targets, …), runs the guidance of the modes a scenario
+timeline reaches with arm / takeoff / goto / hold / land as masked numpy operations, and calls
+`cascade` ONCE per step for all N rows. It is a transcription of `FlightStack.update` and its
+requests, kept operation for operation (the same float64 operations in the same order, Python
+`math` where the stack uses it), so a row flies bit for bit what a FlightStack flies; the
+equivalence test in tests/test_sweep_scenarios.py holds it to that.
+
+Anything outside that subset — missions, RTL, offboard, an estimate lost in flight, a battery
+failsafe that would switch a row to RTL — is not approximated: the row is marked *escaped*
+(`escaped[i]`, with the reason) and the batch runner re-runs that seed on the per-run path.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from sitl.control import cascade as C
+from sitl.control.interface import LandedState
+from sitl.control.stack import CLIMB_MARGIN, GROUND_SPEED, MAX_ARM_TILT, FlightStack
+from sitl.env.geodesy import Home
+from sitl.vehicle import Vehicle
+
+POSITION, HOLD, TAKEOFF, LAND = 0, 1, 2, 3
+MODE_NAMES = ("position", "hold", "takeoff", "land")
+ON_GROUND, IN_AIR, TAKING_OFF, LANDING = (int(LandedState.ON_GROUND), int(LandedState.IN_AIR),
+                                          int(LandedState.TAKEOFF), int(LandedState.LANDING))  # fmt: skip
+
+
+class BatchStack:
+    """N built-in stacks of one vehicle and one parameter set (a sweep point's seeds)."""
+
+    def __init__(self, vehicle: Vehicle, home: Home, count: int, *, params: dict[str, float] | None = None) -> None:
+        # the per-vehicle stack builds its rows and gains (vehicle_row, ParameterTable, the
+        # MPC_THR_HOVER mass scaling): one reference stack, its rows repeated, is exactly that
+        self.reference = FlightStack(vehicle, home, params=params)
+        self.p = self.reference.p
+        n = self.count = count
+        self._reload_rows()
+        self.rotors = np.ascontiguousarray(np.repeat(self.reference._rotors, n, axis=0))
+        self.state = np.zeros((n, C.X_SIZE))
+        self.est = np.zeros((n, C.E_SIZE))
+        self.sp = np.zeros((n, C.S_SIZE))
+        self.diag = np.zeros((n, C.D_SIZE))
+        self.out = np.zeros((n, vehicle.channel_count))
+        self.zeros = np.zeros((n, vehicle.channel_count))
+        self.armed = np.zeros(n, bool)
+        self.mode = np.full(n, POSITION)
+        self.landed_state = np.full(n, ON_GROUND)
+        self.home = np.zeros((n, 3))
+        self.now = 0
+        self.last_update: int | None = None
+        self.have_estimate = False
+        self.landed_est = np.ones(n, bool)
+        self.remaining = np.full(n, math.nan)
+        self.target = np.zeros((n, 3))
+        self.vel = np.zeros((n, 3))
+        self.acc = np.zeros((n, 3))
+        self.yaw = np.full(n, math.nan)
+        self.yaw_rate = np.zeros(n)
+        self.speed_xy = np.full(n, self.p["MPC_XY_CRUISE"])
+        self.goto_speed = np.full(n, math.nan)  # NaN: none (the stack's None)
+        self.takeoff_target = np.zeros((n, 3))
+        self.landing = np.zeros(n, bool)
+        self.on_ground = np.ones(n, bool)
+        self.ground_since = np.zeros(n, np.int64)  # −1: None
+        self.taken_off = np.zeros(n, bool)
+        self.armed_at = np.zeros(n, np.int64)
+        self.battery_level = np.zeros(n, np.int64)
+        self.escaped = np.zeros(n, bool)
+        self.escape_reason: dict[int, str] = {}
+
+    def _reload_rows(self) -> None:
+        n = self.count
+        self.gains = np.ascontiguousarray(np.repeat(self.reference._gains, n, axis=0))
+        self.vehicle_row = np.ascontiguousarray(np.repeat(self.reference._vehicle_row, n, axis=0))
+
+    def escape(self, rows: np.ndarray, reason: str) -> None:
+        """Mark rows (bool mask) as leaving the vectorized subset: their results will come from
+        the per-run path."""
+        for i in np.flatnonzero(rows & ~self.escaped):
+            self.escape_reason[int(i)] = reason
+        self.escaped |= rows
+
+    def mode_names(self) -> list[str]:
+        return [MODE_NAMES[m] for m in self.mode]
+
+    # --- requests: one call for every row, accepted where the stack would accept ----------------
+    def set_param(self, name: str, value: float) -> bool:
+        outcome = self.reference.parameters.set(name, value)
+        if outcome.accepted:
+            self._reload_rows()
+        return bool(outcome.accepted)
+
+    def _switch(self, rows: np.ndarray, mode: int) -> None:
+        if mode not in (LAND,):
+            self.landing[rows] = False
+        self.mode[rows] = mode
+
+    def _position_ok(self) -> np.ndarray:
+        # a truth estimate is always valid; finite unless the state is not
+        ok = np.isfinite(self.est[:, 0:6]).all(axis=1)
+        return ok if self.have_estimate else np.zeros(self.count, bool)
+
+    def _current_yaw(self, i: int) -> float:
+        w, x, y, z = (float(a) for a in self.est[i, 6:10])
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+    def _braking_point(self, i: int) -> np.ndarray:
+        """`FlightStack._braking_point` for row i (the same numpy and math operations)."""
+        p, v = self.est[i, 0:3].copy(), self.est[i, 3:6].copy()
+        if not (bool(np.all(np.isfinite(p))) and bool(np.all(np.isfinite(v)))):
+            return self.target[i].copy()
+        a = self.p["MPC_ACC_HOR"]
+        out = p.copy()
+        out[0:2] += v[0:2] * (math.hypot(v[0], v[1]) / (2.0 * a))
+        out[2] += v[2] * abs(v[2]) / (2.0 * self.p["MPC_ACC_DOWN_MAX"])
+        return out
+
+    def arm(self, force: bool = False) -> np.ndarray:
+        accepted = self.armed.copy()
+        todo = ~self.armed
+        if not force:
+            if not self.have_estimate:
+                return accepted
+            q = self.est[:, 6:10]
+            finite = np.isfinite(self.est).all(axis=1)
+            bz = 1.0 - 2.0 * (q[:, 1] ** 2 + q[:, 2] ** 2)
+            ok = finite | (self.p["COM_ARM_WO_GPS"] >= 1)
+            ok &= ~(finite & (bz < math.cos(MAX_ARM_TILT)))
+            ok &= self.landed_est
+            with np.errstate(invalid="ignore"):
+                ok &= ~(np.isfinite(self.remaining) & (self.remaining < self.p["BAT_CRIT_THR"]))
+            todo &= ok
+        rows = np.flatnonzero(todo)
+        self.armed[rows] = True
+        self.armed_at[rows] = self.now
+        self.taken_off[rows] = False
+        self.landing[rows] = False
+        self.state[rows] = 0.0
+        self.battery_level[rows] = 0
+        if self.have_estimate:
+            for i in rows:
+                self.yaw[i] = self._current_yaw(int(i))
+                if self.mode[i] in (POSITION, HOLD):
+                    self.target[i] = self.est[i, 0:3]
+        accepted[rows] = True
+        return accepted
+
+    def disarm(self, force: bool = False) -> np.ndarray:
+        rows = self.armed & (self.on_ground | force)
+        self._disarm(rows)
+        return rows | ~self.armed
+
+    def _disarm(self, rows: np.ndarray) -> None:
+        self.armed[rows] = False
+        self.landing[rows] = False
+        self.state[rows] = 0.0
+        self.landed_state[rows] = np.where(self.on_ground[rows], ON_GROUND, IN_AIR)
+
+    def takeoff(self, altitude_m: float | None = None) -> np.ndarray:
+        if altitude_m is not None and not (math.isfinite(altitude_m) and altitude_m > 0.0):
+            return np.zeros(self.count, bool)
+        rows = self.armed & self._position_ok()
+        alt = self.p["MIS_TAKEOFF_ALT"] if altitude_m is None else float(altitude_m)
+        for i in np.flatnonzero(rows):
+            p = self.est[i, 0:3]
+            ground = float(p[2]) if self.on_ground[i] else float(self.home[i, 2])
+            self.takeoff_target[i] = (float(p[0]), float(p[1]), ground - alt)
+            self.target[i] = self.takeoff_target[i]
+        self._switch(rows, TAKEOFF)
+        return rows
+
+    def land(self) -> np.ndarray:
+        if not self.have_estimate:
+            return np.zeros(self.count, bool)
+        for i in range(self.count):
+            self.target[i] = self._braking_point(i)
+        self.landing[:] = True
+        self.mode[:] = LAND
+        return np.ones(self.count, bool)
+
+    def hold(self) -> np.ndarray:
+        rows = self._position_ok()
+        for i in np.flatnonzero(rows):
+            self.target[i] = self._braking_point(int(i))
+        self.goto_speed[rows] = math.nan
+        self._switch(rows, HOLD)
+        return rows
+
+    def goto(self, position: np.ndarray, yaw: float | None = None, speed: float | None = None) -> np.ndarray:
+        """`position` (3,) for every row or (N, 3)."""
+        pos = np.broadcast_to(np.asarray(position, dtype=float), (self.count, 3))
+        none = np.zeros(self.count, bool)
+        if (yaw is not None and not math.isfinite(yaw)) or (speed is not None and not math.isfinite(speed)):
+            return none
+        rows = np.isfinite(pos).all(axis=1) & self.armed & self._position_ok()
+        self.target[rows] = pos[rows]
+        if yaw is not None:
+            self.yaw[rows] = float(yaw)
+        self.goto_speed[rows] = float(speed) if speed is not None and speed > 0.0 else math.nan
+        self._switch(rows, HOLD)
+        return rows
+
+    # --- the step ----------------------------------------------------------------------------
+    def update(self, time_us: int, truth: Any, landed: np.ndarray, remaining: np.ndarray) -> np.ndarray:
+        """Actuator commands (N, C) for this step, from a truth estimate (`World.last_truth` and
+        the core's contact flags) and each battery's state of charge (NaN: none)."""
+        dt = 0.004 if self.last_update is None else (time_us - self.last_update) * 1e-6
+        dt = min(max(dt, 1e-4), 0.05)
+        self.last_update = self.now = int(time_us)
+        self.have_estimate = True
+        e = self.est
+        e[:, 0:3] = truth.position
+        e[:, 3:6] = truth.velocity
+        e[:, 6:10] = truth.attitude
+        e[:, 10:13] = truth.body_rate
+        self.landed_est = np.asarray(landed, dtype=bool).copy()
+        self.remaining = np.asarray(remaining, dtype=float).copy()
+        finite = np.isfinite(e).all(axis=1)
+        self._detect_landing(finite)
+        armed = self.armed
+        if armed.any():
+            self._failsafes(finite, remaining)
+        armed = self.armed.copy()
+        idle = ~armed
+        self.landed_state[idle] = np.where(self.on_ground[idle], ON_GROUND, IN_AIR)
+        if not armed.any():
+            self.state[:] = 0.0
+            return self.zeros.copy()
+        self._guide(armed)
+        wants_air = self._wants_air(armed)
+        flags = np.zeros(self.count)
+        flags[self.on_ground] = np.where(wants_air[self.on_ground], C.FLAG_GROUNDED, C.FLAG_IDLE)
+        flags[~finite] = C.FLAG_IDLE
+        flags[idle] = C.FLAG_IDLE  # a disarmed row: the cascade zeroes its state and outputs
+        self._write_setpoint(flags)
+        C.cascade(self.est, self.sp, self.gains, self.vehicle_row, self.rotors, self.state, dt, self.out, self.diag)
+        self._update_landed_state(armed, wants_air)
+        self._auto_disarm(armed)
+        out = self.out.copy()
+        out[~self.armed] = 0.0
+        return out
+
+    def _detect_landing(self, finite: np.ndarray) -> None:
+        v = self.est[:, 3:6]
+        speed2 = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2]
+        slow = finite & (speed2 < GROUND_SPEED**2)
+        landed = self.landed_est
+        contact = landed & slow
+        down = contact & ~self.on_ground
+        self.on_ground[down] = True
+        self.ground_since[down] = self.now
+        up = ~contact & self.on_ground & ~landed
+        self.on_ground[up] = False
+        self.ground_since[up] = -1
+        self.taken_off |= up & self.armed & ~self.taken_off
+
+    def _failsafes(self, finite: np.ndarray, remaining: np.ndarray) -> None:
+        flying = ~self.on_ground & self.armed
+        self.escape(flying & ~finite, "the estimate was lost in flight (failsafe landing)")
+        r = np.asarray(remaining, dtype=float)
+        p = self.p
+        known = np.isfinite(r) & self.armed
+        level = np.where(r < p["BAT_EMERGEN_THR"], 3, np.where(r < p["BAT_CRIT_THR"], 2,
+                         np.where(r < p["BAT_LOW_THR"], 1, 0)))  # fmt: skip
+        rising = known & (level > self.battery_level)
+        self.battery_level[rising] = level[rising]
+        self.escape(rising & (level >= 2) & flying, "a battery failsafe (RTL/land)")
+
+    def _descent_speed(self, down: np.ndarray) -> np.ndarray:
+        p = self.p
+        alt = self.home[:, 2] - down
+        hi, lo = p["MPC_LAND_ALT1"], p["MPC_LAND_ALT2"]
+        fast, slow = p["MPC_Z_VEL_MAX_DN"], p["MPC_LAND_SPEED"]
+        if hi <= lo:
+            return np.where(alt <= lo, slow, fast)
+        out = slow + (fast - slow) * (alt - lo) / (hi - lo)
+        out = np.where(alt >= hi, fast, out)
+        return np.where(alt <= lo, slow, out)
+
+    def _guide(self, armed: np.ndarray) -> None:
+        cruise = self.p["MPC_XY_CRUISE"]
+        pos = self.est[:, 0:3]
+        hold = armed & ((self.mode == POSITION) | (self.mode == HOLD))
+        takeoff = armed & (self.mode == TAKEOFF)
+        land = armed & (self.mode == LAND)
+        steady = hold | takeoff
+        self.target[takeoff] = self.takeoff_target[takeoff]
+        self.vel[steady] = 0.0
+        self.acc[steady] = 0.0
+        self.yaw_rate[steady] = 0.0
+        gs = self.goto_speed
+        self.speed_xy[hold] = np.where(np.isnan(gs[hold]), cruise, gs[hold])
+        self.speed_xy[takeoff] = cruise
+        if takeoff.any():
+            tz = self.takeoff_target[:, 2]
+            done = takeoff & (np.abs(pos[:, 2] - tz) < 0.1 * np.maximum(1.0, -tz))
+            self.target[done] = self.takeoff_target[done]
+            self._switch(done, HOLD)
+        if land.any():
+            self.landing[land] = True
+            self.target[land, 2] = math.nan
+            self.vel[land, 0:2] = 0.0
+            self.vel[land, 2] = self._descent_speed(pos[:, 2])[land]
+            self.acc[land] = 0.0
+            self.yaw_rate[land] = 0.0
+            self.speed_xy[land] = cruise
+
+    def _wants_air(self, armed: np.ndarray) -> np.ndarray:
+        t2 = self.target[:, 2]
+        fin = np.isfinite(t2)
+        with np.errstate(invalid="ignore"):
+            climb = fin & (t2 < self.est[:, 2] - CLIMB_MARGIN)
+        return armed & ~self.landing & ((self.mode == TAKEOFF) | climb | (~fin & (self.vel[:, 2] < -0.1)))
+
+    def _write_setpoint(self, flags: np.ndarray) -> None:
+        s = self.sp
+        s[:, 0:3] = self.target
+        s[:, 3:6] = self.vel
+        s[:, 6:9] = self.acc
+        s[:, C.S_YAW] = self.yaw
+        s[:, C.S_YAW_RATE] = self.yaw_rate
+        s[:, C.S_SPEED_XY] = self.speed_xy
+        s[:, C.S_SPEED_UP] = np.where(self.mode == TAKEOFF, self.p["MPC_TKO_SPEED"], self.p["MPC_Z_VEL_MAX_UP"])
+        s[:, C.S_SPEED_DOWN] = self.p["MPC_Z_VEL_MAX_DN"]
+        s[:, C.S_FLAGS] = flags
+
+    def _update_landed_state(self, armed: np.ndarray, wants_air: np.ndarray) -> None:
+        state = np.where(self.mode == TAKEOFF, TAKING_OFF, np.where(self.landing, LANDING, IN_AIR))
+        state = np.where(self.on_ground, np.where(wants_air, TAKING_OFF, ON_GROUND), state)
+        self.landed_state[armed] = state[armed]
+
+    def _auto_disarm(self, armed: np.ndarray) -> None:
+        p, now = self.p, self.now
+        ground = armed & self.on_ground
+        wait = p["COM_DISARM_LAND"]
+        landed_long = ground & self.taken_off & (self.ground_since >= 0) & (now - self.ground_since >= wait * 1e6)
+        if wait < 0:
+            landed_long[:] = False
+        wait_p = p["COM_DISARM_PRFLT"]
+        idle_long = ground & ~self.taken_off & (now - self.armed_at >= wait_p * 1e6)
+        if wait_p < 0:
+            idle_long[:] = False
+        self._disarm(landed_long | idle_long)
