@@ -236,8 +236,9 @@ _KEPT = pytest.StashKey[list[Path]]()
 def _note_failure(state: TestRecordings, report: pytest.TestReport) -> None:
     """Put the failure into the event log of every recording still open (sitl_vehicle's), so the
     viewer shows when — in sim time — the test gave up, next to what the vehicle was doing."""
-    text = report.longreprtext.strip().splitlines()
-    last = text[-1] if text else "failed"
+    crash = getattr(getattr(report.longrepr, "reprcrash", None), "message", None)
+    lines = (crash or report.longreprtext).strip().splitlines()
+    last = " ".join(lines[:2]) if lines else "failed"
     for run in state.runs:
         recorder = getattr(run, "recorder", None)
         if recorder is None:
