@@ -266,18 +266,29 @@ class FlightRecorder:
         cap, n = self.capacity, self.count
         width = sim.state.array.shape[1]
         self._t = np.zeros(cap, dtype=np.int64)
+        self._t_slots = memoryview(self._t)  # item assignment: a third of numpy's `a[k] = t`
+        # per step: state, outputs, commands, landed; each ring's row is contiguous, so a step
+        # is four byte copies through memoryviews (≈ 0.1 µs each, where `view[...] = x` costs
+        # ≈ 0.25 µs and `ring[k] = x` ≈ 0.3 µs), and no per-row objects (cold by the next visit)
         self._state = np.zeros((cap, n, width))
         self._out = np.zeros((cap, n, sim.output_array.shape[1]))
         self._act = np.zeros((cap, n, self.channel_count))
         self._landed = np.zeros((cap, n), dtype=bool)
+        self._rings = tuple(memoryview(a).cast("B") for a in (self._state, self._out, self._act, self._landed))
+        self._row_bytes = tuple(a[0].nbytes for a in (self._state, self._out, self._act, self._landed))
         self._armed = np.zeros((cap, n), dtype=bool)
         self._setpoint_buf = np.full((cap, n, 3), np.nan)
         self._setpoint = np.full((n, 3), np.nan)
         self._has_setpoint = False
         # sensors: at most one sample per step each, on their own times
         self._imu_row = np.zeros(cap, dtype=np.int64)
-        self._accel = np.zeros((cap, n, 3))
-        self._gyro = np.zeros((cap, n, 3))
+        self._imu = np.zeros((cap, n, 6))  # accel | gyro, staged (new arrays every sample) then copied
+        self._accel, self._gyro = self._imu[:, :, :3], self._imu[:, :, 3:]
+        self._imu_ring = memoryview(self._imu).cast("B")
+        self._imu_row_bytes = self._imu[0].nbytes
+        self._imu_stage = np.zeros((n, 6))
+        self._imu_stage_views = (self._imu_stage[:, :3], self._imu_stage[:, 3:])
+        self._imu_stage_bytes = memoryview(self._imu_stage).cast("B")
         self._baro_row = np.zeros(cap, dtype=np.int64)
         self._baro = np.zeros((cap, n))
         self._mag_row = np.zeros(cap, dtype=np.int64)
@@ -288,9 +299,6 @@ class FlightRecorder:
         self._gps_vel = np.zeros((cap, n, 3))
         self._gps_fix = np.zeros((cap, n, 3))  # latitude °, longitude °, altitude MSL m: as reported
         self._k = self._ki = self._kb = self._km = self._kg = 0
-        # one view per row, made once: `view[...] = x` costs half of `buffer[k] = x`
-        self._rows = [(self._state[i], self._out[i], self._act[i], self._landed[i]) for i in range(cap)]
-        self._imu_rows = [(self._accel[i], self._gyro[i]) for i in range(cap)]
 
     def _reset_tracking(self, sim: Any) -> None:
         """What the next batch compares against (transitions, decimation), from the current state."""
@@ -298,14 +306,30 @@ class FlightRecorder:
         self._prev_armed = np.zeros(self.count, dtype=bool) if self._armed_fn is None else self._poll_armed()
         self._visual_bucket = -1
         self._imu_bucket = -1
-        # read-only views of the simulation's live output and command buffers (allocated once
-        # per Simulation): looked up here, not per step
-        self._sim_out = sim.output_array
-        self._sim_act = sim.actuators
+        self._bind(sim)
         self._trail_bucket = -1
         self._trail_row_bucket = -1
         self._trail_pts = np.zeros((self._trail_len, self.count, 3), dtype=np.float32)
         self._trail_n = 0  # points in the ring (≤ trail_len), newest last
+
+    def _bind(self, sim: Any) -> None:
+        """Byte views of what a step copies: the state, the kernel outputs and the held commands
+        (`Simulation.output_array` / `.actuators`: read-only views of buffers allocated once per
+        Simulation) and the landed flags. Looked up here, not per step; again whenever the
+        simulation has a new state object (a reset), which `step` checks by identity."""
+        state = sim.state
+        self._bound = state.array
+        arrays = [np.ascontiguousarray(state.array, dtype=np.float64)]
+        arrays += [np.ascontiguousarray(a, dtype=np.float64) for a in (sim.output_array, sim.actuators)]
+        for a, live in zip(arrays, (state.array, sim.output_array, sim.actuators), strict=True):
+            if a is not live and not np.shares_memory(a, live):
+                raise ValueError("the simulation's state, outputs and commands must be contiguous float64 arrays")
+        self._sources: tuple[Any, ...] = (
+            *(memoryview(a).cast("B") for a in arrays),
+            memoryview(state.landed).cast("B")
+            if state.landed.dtype == np.bool_ and state.landed.flags.c_contiguous
+            else None,
+        )
 
     def _armed_now(self) -> Any:
         """The armed flag for this step's row: the callable's bool as it is (the common case, a
@@ -490,10 +514,11 @@ class FlightRecorder:
     def step(self, world: Any) -> None:
         """The observer (called by `World.step`): record the world's new instant.
 
-        The hot path, measured per line: four small copies into preallocated rows through views
-        made once (half the cost of `buffer[k] = x`), the simulation's buffers read through views
-        looked up at set-up, each sensor only when it delivered a sample, nothing allocated, and
-        no Rerun call unless a batch is due (`tools/bench_viz.py` measures the whole)."""
+        The hot path, measured per line (py-spy, in a running simulation): four small copies into
+        a staging row through views that stay hot, one copy of it into the ring, the simulation's
+        buffers read through views looked up at set-up, each sensor only when it delivered a
+        sample, nothing allocated, and no Rerun call unless a batch is due (`tools/bench_viz.py`
+        measures the whole)."""
         sim = world.sim
         t = sim.time_us
         if t <= self._last_t:
@@ -505,13 +530,20 @@ class FlightRecorder:
             self.dropped_rows += 1
             return
         self._last_t = t
-        self._t[k] = t
+        self._t_slots[k] = t
         state = sim.state
-        row_state, row_out, row_act, row_landed = self._rows[k]
-        row_state[...] = state.array
-        row_out[...] = self._sim_out
-        row_act[...] = self._sim_act
-        row_landed[...] = state.landed
+        if state.array is not self._bound:
+            self._bind(sim)
+        r0, r1, r2, r3 = self._rings
+        n0, n1, n2, n3 = self._row_bytes
+        s0, s1, s2, s3 = self._sources
+        r0[k * n0 : k * n0 + n0] = s0
+        r1[k * n1 : k * n1 + n1] = s1
+        r2[k * n2 : k * n2 + n2] = s2
+        if s3 is None:  # a landed flag that is not one contiguous bool array
+            self._landed[k] = state.landed
+        else:
+            r3[k * n3 : k * n3 + n3] = s3
         if self._armed_fn is not None:
             self._armed[k] = self._armed_now()
         if self._has_setpoint:
@@ -522,9 +554,11 @@ class FlightRecorder:
             self._imu_bucket = b
             j = self._ki
             self._imu_row[j] = k  # samples come due at the step's time
-            accel, gyro = self._imu_rows[j]
+            accel, gyro = self._imu_stage_views
             accel[...] = s.accel
             gyro[...] = s.gyro
+            nb = self._imu_row_bytes
+            self._imu_ring[j * nb : j * nb + nb] = self._imu_stage_bytes
             self._ki = j + 1
         baro = r.baro
         if baro and (s := baro[0]) is not None:
