@@ -1,0 +1,209 @@
+"""Sweeps over real scenarios: the batch-vectorized path against the per-run path (the same
+seeds must give the same results), its refusals and fallbacks, the local process pool, and
+`python -m sitl.cli sweep` end to end on a short TOML scenario."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from sitl.scenario import Scenario
+from sitl.scenario import sweep as S
+from sitl.scenario.batch import BatchUnsupportedError, check_batchable, run_batch
+
+# exact: arithmetic only (no acos/atan2/hypot between the state and the number) — bit-identical
+EXACT_METRICS = ("max_tilt_deg", "max_altitude_m", "min_agl_m", "final_altitude_m", "max_speed_mps",
+                 "max_estimate_error_m", "takeoff_time_s", "landing_time_s", "touchdown_speed_mps",
+                 "disarm_time_s")  # fmt: skip
+HYPOT_RTOL = 1e-12  # distances: numpy's SIMD hypot against CPython's math.hypot (≤ 1 ulp apart)
+
+SHORT: dict[str, Any] = {
+    "name": "short_flight",
+    "vehicle": "iris",
+    "duration": 13.0,
+    "wind": {"speed": 2.0, "direction_deg": 200.0, "turbulence": "light"},
+    "events": [
+        {"at": 0.1, "command": "arm"},
+        {"at": 0.2, "command": "takeoff", "altitude": 3.0},
+        {"at": 2.5, "environment": "gust", "velocity": [1.0, 2.0, 0.0], "length_s": 1.0},
+        {"at": 3.0, "fault": "motor", "rotor": 1, "efficiency": 0.85, "duration": 1.0},
+        {"at": 3.2, "command": "goto", "position": [1.0, 1.0, -3.0], "speed": 2.0},
+        {"at": 3.5, "fault": "sensor", "sensor": "baro", "mode": "noise", "factor": 3.0, "duration": 1.0},
+        {"at": 4.0, "environment": "wind", "speed": 3.0, "direction_deg": 90.0},
+        {"at": 5.0, "command": "land"},
+    ],
+    "checks": [
+        {"kind": "altitude", "target": 3.0, "tolerance": 0.2, "from": 2.8, "to": 5.0},  # tight: some fail
+        {"kind": "max_tilt", "limit_deg": 25.0},
+        {"kind": "min_agl", "limit_m": 0.2},
+        {"kind": "position", "position": [1.0, 1.0, -3.0], "radius_m": 0.5, "horizontal": True, "from": 4.8,
+         "to": 5.0},
+        {"kind": "mode", "mode": "hold", "from": 3.3, "to": 4.9},
+        {"kind": "lands_near_home", "radius_m": 1.0},  # lands at (1, 1): fails with its distance
+        {"kind": "touchdown_speed", "max_mps": 1.5},
+        {"kind": "value", "of": "ground_speed", "max": 2.5, "mode": "always"},
+        {"kind": "metric", "metric": "max_speed_mps", "max": 4.0},
+        {"kind": "disarmed", "by": 13.0},
+    ],
+}
+
+
+def _rows(results: list) -> list[dict[str, Any]]:
+    return [{k: v for k, v in r.to_row().items() if k != "wall_s"} for r in results]
+
+
+def _same(per_run: list, batch: list) -> None:
+    """The batch rows equal the per-run rows: exact where the numbers are arithmetic, ≤ 1e-12 for
+    the hypot/acos-derived ones; pass/fail and every failure message identical."""
+    for a, b in zip(per_run, batch, strict=True):
+        assert (a.seed, a.passed, a.error) == (b.seed, b.passed, b.error)
+        assert [f.message for f in a.failures] == [f.message for f in b.failures]
+        assert a.metrics.keys() == b.metrics.keys()
+        for k, va in a.metrics.items():
+            vb = b.metrics[k]
+            if math.isnan(va):
+                assert math.isnan(vb), k
+            elif k in EXACT_METRICS:
+                assert va == vb, (k, va, vb)
+            else:
+                assert vb == pytest.approx(va, rel=HYPOT_RTOL, abs=1e-12), k
+        assert a.sim_time_s == b.sim_time_s
+
+
+def test_batch_equals_per_run_for_the_same_seeds() -> None:
+    sc = Scenario(SHORT)
+    seeds = [0, 1, 2, 3, 4, 5]
+    batch = run_batch(sc, seeds, {"wind.speed": 3.0})
+    per_run = [S.run_one(sc, s, {"wind.speed": 3.0}) for s in seeds]
+    assert all(r.error is None for r in per_run)
+    assert {r.passed for r in per_run} == {True, False}  # some fail (position, lands_near_home): messages compared
+    _same(per_run, batch)
+    # in practice every field is bit-identical on this machine (stated tolerance above is the bound)
+    assert _rows(per_run) == _rows(batch)
+    # a batch of one is the same as a row of a batch of six
+    assert _rows(run_batch(sc, [3], {"wind.speed": 3.0})) == _rows(batch[3:4])
+
+
+def test_batch_row_leaving_the_subset_is_rerun_per_run() -> None:
+    """A battery cell loss in flight triggers the stack's critical-battery RTL, which the batch
+    does not vectorize: those rows come from the per-run path, so the results still agree."""
+    data = {**SHORT, "duration": 7.0, "events": [*SHORT["events"][:2],
+                                                 {"at": 2.0, "fault": "battery", "remaining": 0.06}]}
+    data["checks"] = [{"kind": "mode", "mode": "rtl", "from": 2.5}, {"kind": "max_tilt", "limit_deg": 30.0}]
+    sc = Scenario(data)
+    batch = run_batch(sc, [0, 1], {})
+    per_run = [S.run_one(sc, s, {}) for s in [0, 1]]
+    assert all(r.passed for r in per_run)  # it did return (mode rtl)
+    _same(per_run, batch)
+
+
+def test_batch_refuses_what_it_does_not_vectorize() -> None:
+    when = Scenario({**SHORT, "events": [*SHORT["events"], {"when": "altitude > 2.5", "command": "hold"}]})
+    with pytest.raises(BatchUnsupportedError, match=r"events\.8 \(command 'hold'\): a condition"):
+        check_batchable(when)
+    rtl = Scenario({**SHORT, "events": [*SHORT["events"], {"at": 6.0, "command": "rtl"}]})
+    with pytest.raises(BatchUnsupportedError, match=r"events\.8 \(command 'rtl'\) is not vectorized"):
+        run_batch(rtl, [0], {})
+    expect = Scenario({**SHORT, "checks": [{"kind": "expect", "condition": "speed < 9"}]})
+    with pytest.raises(BatchUnsupportedError, match=r"checks\.0 \('expect'\)"):
+        check_batchable(expect)
+    with pytest.raises(BatchUnsupportedError, match="estimator 'filter'"):
+        check_batchable(Scenario({**SHORT, "estimator": "filter"}))
+
+
+def test_process_pool_sweep_equals_inline_and_batch(tmp_path: Path) -> None:
+    sc = Scenario({**SHORT, "duration": 4.0, "checks": SHORT["checks"][:3]})
+    points = S.grid([("wind.speed", [0.0, 4.0])])
+    S.sweep(sc, [0, 1], points, tmp_path / "inline.csv", progress=False)
+    S.sweep(sc, [0, 1], points, tmp_path / "proc.csv", executor=S.ProcessExecutor(2), progress=False)
+    S.sweep(sc, [0, 1], points, tmp_path / "batch.csv", batch=True, chunk=2, progress=False)
+    strip = [{k: v for k, v in r.items() if k != "wall_s"} for r in S.read_table(tmp_path / "inline.csv")]
+    for other in ("proc.csv", "batch.csv"):
+        assert [{k: v for k, v in r.items() if k != "wall_s"} for r in S.read_table(tmp_path / other)] == strip
+
+
+TOML = """
+name = "cli_hover"
+vehicle = "iris"
+duration = 3.0
+
+[wind]
+speed = 1.0
+direction_deg = 0.0
+
+[[events]]
+at = 0.1
+command = "arm"
+
+[[events]]
+at = 0.2
+command = "takeoff"
+altitude = 2.0
+
+[[checks]]
+kind = "altitude"
+target = 2.0
+tolerance = 0.3
+from = 2.5
+to = 3.0
+
+[[checks]]
+kind = "max_tilt"
+limit_deg = 15.0
+"""
+
+
+def _sitl(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "sitl.cli", "sweep", *args], cwd=cwd, capture_output=True,
+                          text=True, timeout=240)  # fmt: skip
+
+
+def test_cli_sweep_end_to_end_resumes(tmp_path: Path) -> None:
+    path = tmp_path / "hover.toml"
+    path.write_text(TOML)
+    out = tmp_path / "r.csv"
+    args = (str(path), "--seeds", "3", "--param", "wind.speed=0:4:2", "--workers", "1", "-o", str(out), "--batch")
+    first = _sitl(*args, cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    rows = S.read_table(out)
+    assert [(r["param.wind.speed"], r["seed"]) for r in rows] == [(w, s) for w in ("0.0", "4.0") for s in "012"]
+    assert "wind.speed=0.0" in first.stdout and "wind.speed=4.0" in first.stdout and "pass rate" in first.stdout
+    assert "6 runs planned, 0 already in" in first.stdout
+    # a rerun skips everything; a wider one (more seeds, per-run path) runs only the new seeds
+    again = _sitl(*args, cwd=tmp_path)
+    assert again.returncode == 0 and "6 already in" in again.stdout and ", 0 run (" in again.stdout
+    wider = _sitl(str(path), "--seeds", "4", "--param", "wind.speed=0:4:2", "--workers", "1", "-o", str(out),
+                  cwd=tmp_path)  # fmt: skip
+    assert wider.returncode == 0 and "8 runs planned, 6 already in" in wider.stdout
+    assert len(S.read_table(out)) == 8
+
+
+def test_cli_sweep_errors_are_one_line(tmp_path: Path) -> None:
+    path = tmp_path / "hover.toml"
+    path.write_text(TOML)
+    for args, words in [
+        (("--param", "wind.sped=1,2"), "wind.sped"),
+        (("--param", "wind.speed=0:10"), "a:b:n"),
+        (("--seeds", "x"), "--seeds"),
+        (("--workers", "0"), "--workers"),
+    ]:
+        p = _sitl(str(path), *args, "-o", str(tmp_path / "e.csv"), "--no-progress", cwd=tmp_path)
+        assert p.returncode == 2, p
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("sitl: error:") and words in lines[0], p.stderr
+    missing = _sitl(str(tmp_path / "nope.toml"), cwd=tmp_path)
+    assert missing.returncode == 2 and "no such scenario file" in missing.stderr
+
+
+def test_cli_batch_falls_back_with_a_note(tmp_path: Path) -> None:
+    path = tmp_path / "hover.toml"
+    path.write_text(TOML + '\n[[events]]\nwhen = "altitude > 1.5"\ncommand = "hold"\n')
+    p = _sitl(str(path), "--seeds", "1", "--workers", "1", "--batch", "-o", str(tmp_path / "r.csv"), cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "--batch: events.2 (command 'hold'): a condition" in p.stderr and "one seed per run" in p.stderr
+    assert len(S.read_table(tmp_path / "r.csv")) == 1
