@@ -266,7 +266,7 @@ class FlightRecorder:
         cap, n = self.capacity, self.count
         width = sim.state.array.shape[1]
         self._t = np.zeros(cap, dtype=np.int64)
-        self._t_slots = memoryview(self._t)  # item assignment: a third of numpy's `a[k] = t`
+        self._t_slots = self._t.data  # item assignment: a third of numpy's `a[k] = t`
         # per step: state, outputs, commands, landed; each ring's row is contiguous, so a step
         # is four byte copies through memoryviews (≈ 0.1 µs each, where `view[...] = x` costs
         # ≈ 0.25 µs and `ring[k] = x` ≈ 0.3 µs), and no per-row objects (cold by the next visit)
@@ -274,7 +274,7 @@ class FlightRecorder:
         self._out = np.zeros((cap, n, sim.output_array.shape[1]))
         self._act = np.zeros((cap, n, self.channel_count))
         self._landed = np.zeros((cap, n), dtype=bool)
-        self._rings = tuple(memoryview(a).cast("B") for a in (self._state, self._out, self._act, self._landed))
+        self._rings = tuple(a.data.cast("B") for a in (self._state, self._out, self._act, self._landed))
         self._row_bytes = tuple(a[0].nbytes for a in (self._state, self._out, self._act, self._landed))
         self._armed = np.zeros((cap, n), dtype=bool)
         self._setpoint_buf = np.full((cap, n, 3), np.nan)
@@ -284,11 +284,11 @@ class FlightRecorder:
         self._imu_row = np.zeros(cap, dtype=np.int64)
         self._imu = np.zeros((cap, n, 6))  # accel | gyro, staged (new arrays every sample) then copied
         self._accel, self._gyro = self._imu[:, :, :3], self._imu[:, :, 3:]
-        self._imu_ring = memoryview(self._imu).cast("B")
+        self._imu_ring = self._imu.data.cast("B")
         self._imu_row_bytes = self._imu[0].nbytes
         self._imu_stage = np.zeros((n, 6))
         self._imu_stage_views = (self._imu_stage[:, :3], self._imu_stage[:, 3:])
-        self._imu_stage_bytes = memoryview(self._imu_stage).cast("B")
+        self._imu_stage_bytes = self._imu_stage.data.cast("B")
         self._baro_row = np.zeros(cap, dtype=np.int64)
         self._baro = np.zeros((cap, n))
         self._mag_row = np.zeros(cap, dtype=np.int64)
@@ -325,10 +325,8 @@ class FlightRecorder:
             if a is not live and not np.shares_memory(a, live):
                 raise ValueError("the simulation's state, outputs and commands must be contiguous float64 arrays")
         self._sources: tuple[Any, ...] = (
-            *(memoryview(a).cast("B") for a in arrays),
-            memoryview(state.landed).cast("B")
-            if state.landed.dtype == np.bool_ and state.landed.flags.c_contiguous
-            else None,
+            *(a.data.cast("B") for a in arrays),
+            state.landed.data.cast("B") if state.landed.dtype == np.bool_ and state.landed.flags.c_contiguous else None,
         )
 
     def _armed_now(self) -> Any:
