@@ -94,6 +94,8 @@ class SensorEstimator:
     BIAS_GAIN = 0.02  # gyro-bias integral
     CALIBRATION_SAMPLES = 100
     HISTORY = 64  # IMU steps kept to undo the GPS delay (≥ 120 ms at 250 Hz)
+    GPS_TIMEOUT_US = 1_000_000  # no 3D fix for this long: the position estimate is invalid (EKF2's
+    # EKF2_NOAID_TOUT analogue, shorter: there is no optical flow or vision to fall back on)
 
     def __init__(self, world: World, index: int = 0) -> None:
         if not 0 <= index < world.count:
@@ -123,10 +125,20 @@ class SensorEstimator:
         self._hist_p = np.zeros((self.HISTORY, 3))
         self._hist_v = np.zeros((self.HISTORY, 3))
         self._hist_i = 0
+        self._last_fix_us: int | None = None
+        self._now_us = 0
+
+    @property
+    def navigating(self) -> bool:
+        """Aligned, calibrated and once given a GPS fix: the strapdown integrates from here on."""
+        return self._aligned and self._gps_ok and self._samples >= self.CALIBRATION_SAMPLES
 
     @property
     def valid(self) -> bool:
-        return self._aligned and self._gps_ok and self._samples >= self.CALIBRATION_SAMPLES
+        """Navigating and a GPS fix within GPS_TIMEOUT_US: dead reckoning alone drifts too fast
+        to fly position modes on (the stack's failsafe lands when this goes false in flight)."""
+        fresh = self._last_fix_us is None or self._now_us - self._last_fix_us <= self.GPS_TIMEOUT_US
+        return self.navigating and fresh
 
     def _align(self, accel: np.ndarray, mag: np.ndarray) -> None:
         """Initial attitude at rest: tilt from gravity, heading from the magnetic field."""
@@ -145,6 +157,7 @@ class SensorEstimator:
         imu = r.imu[0] if r.imu else None
         mag = r.mag[0] if r.mag else None
         now = int(world.time_us)
+        self._now_us = now
         if imu is not None:
             gyro = np.asarray(imu.gyro[i], dtype=float)
             accel = np.asarray(imu.accel[i], dtype=float)
@@ -172,6 +185,7 @@ class SensorEstimator:
             self._correct(np.array([0.0, 0.0, 0.05 * dz]), np.array([0.0, 0.0, 0.02 * dz]))
         gps = r.gps
         if gps is not None and int(gps.fix_type[i]) >= 3:
+            self._last_fix_us = now
             position, velocity = np.asarray(gps.position_ned[i], float), np.asarray(gps.velocity_ned[i], float)
             self._gps(gps.measured_at_us, position, velocity)
         return Estimate(
@@ -216,7 +230,7 @@ class SensorEstimator:
         a = _rotation(self.q) @ accel
         a[2] += self.gravity
         a -= self.accel_bias
-        if not self.valid:
+        if not self.navigating:
             a[:] = 0.0  # at rest until aligned: no drift from an unaligned strapdown
         self.p += self.v * dt + 0.5 * a * dt * dt
         self.v += a * dt

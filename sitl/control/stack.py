@@ -461,6 +461,10 @@ class FlightStack:
         """Ground contact from the estimate's `landed` and a low speed (PX4's land detector also
         asks for low thrust; the contact flag already implies it here)."""
         slow = finite and float(np.dot(e.velocity, e.velocity)) < GROUND_SPEED**2
+        if finite and not e.valid:
+            # no position aiding: the horizontal velocity estimate drifts (m/s within seconds) and
+            # would keep a landed vehicle "flying" forever; the baro-aided vertical one still holds
+            slow = abs(float(e.velocity[2])) < GROUND_SPEED
         contact = bool(e.landed) and slow
         if contact and not self._on_ground:
             self._on_ground = True
@@ -629,6 +633,20 @@ class FlightStack:
         self._yaw_rate = 0.0
         self._speed_xy = self.p["MPC_XY_CRUISE"]
 
+    def _descend_blind(self, e: Estimate) -> None:
+        """Land without a position estimate (PX4's Descend): no horizontal position or velocity
+        feedback — a dead-reckoned position runs away within seconds and chasing it (or its
+        drifting velocity) flies the vehicle off — so the horizontal velocity setpoint follows the
+        estimate: the vehicle levels and drifts with its momentum and the wind; the land speed
+        profile runs on the baro-aided height. Position control resumes where it is once the
+        estimate is valid again."""
+        self._target[:] = NAN
+        self._vel[0:2] = self._est[0, 3:5]
+        self._vel[2] = self._descent_speed(float(e.position[2]))
+        self._acc[:] = 0.0
+        self._yaw_rate = 0.0
+        self._speed_xy = self.p["MPC_XY_CRUISE"]
+
     def _guide(self, e: Estimate) -> None:
         mode = self._mode
         if mode in (Mode.POSITION, Mode.HOLD):
@@ -641,7 +659,10 @@ class FlightStack:
                 self._switch(Mode.HOLD)
         elif mode == Mode.LAND:
             self._landing = True
-            self._descend_at(float(self._target[0]), float(self._target[1]), float(e.position[2]))
+            if not e.valid:
+                self._descend_blind(e)
+            else:
+                self._descend_at(float(self._target[0]), float(self._target[1]), float(e.position[2]))
         elif mode == Mode.RTL:
             self._guide_rtl(e)
         elif mode == Mode.MISSION:

@@ -381,7 +381,7 @@ def _point(s: Section, key: str) -> dict[str, Any]:
     return {"ned": s.vector(key, 3).tolist()}
 
 
-def _action_args(s: Section, action: str, name: str) -> dict[str, Any]:  # noqa: C901 - one schema, one place
+def _action_args(s: Section, action: str, name: str) -> dict[str, Any]:
     a: dict[str, Any] = {}
     if action == "command":
         if name in ("arm", "disarm"):

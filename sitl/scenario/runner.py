@@ -113,7 +113,7 @@ class ScenarioRun:
 
     @property
     def time_s(self) -> float:
-        return self.world.time_us * 1e-6
+        return self.world.time_us / 1e6
 
     @property
     def stack(self) -> Any:
