@@ -462,7 +462,8 @@ def test_command(args: argparse.Namespace) -> int:
         e.result = ScenarioResult(name=e.name, seed=int(args.seed or 0), passed=False, error=e.load_error)
 
     print("", file=out)
-    print(summary_table(entries, width=shutil.get_terminal_size((160, 24)).columns), file=out)
+    width = shutil.get_terminal_size((160, 24)).columns if _isatty(out) else 100_000  # CI logs: whole messages
+    print(summary_table(entries, width=width), file=out)
     results = [e.result for e in entries if e.result is not None]
     bad = [r for r in results if not r.passed or r.error]
     details = [r for r in bad if r.failures or r.recording is not None]
