@@ -483,6 +483,22 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--system-id", type=int, default=1, help="MAVLink system id of the first vehicle (default 1)")
     p.add_argument(
+        "--signing-key",
+        metavar="PASSPHRASE",
+        help="MAVLink 2 signing on every ground-station link; the key is SHA-256 of the passphrase, as QGC and "
+        "MAVProxy (`signing key PASSPHRASE`) make it. Prefer --signing-key-file or $SITL_SIGNING_KEY: "
+        "a command line is visible to other users",
+    )
+    p.add_argument("--signing-key-file", metavar="FILE", help="signing key: 32 raw bytes or 64 hex digits")
+    p.add_argument(
+        "--signing-setup-link",
+        type=int,
+        action="append",
+        metavar="INDEX",
+        help="trust link INDEX (0 = the first --gcs link, then the --api links) to change the key with "
+        "SETUP_SIGNING, which carries it in clear (default: no link)",
+    )
+    p.add_argument(
         "--duration", type=float, default=None, help="sim seconds (default: until Ctrl-C; the demo flies 20)"
     )
     p.add_argument("--altitude", type=float, default=5.0, help="demo hold altitude, m (default 5)")

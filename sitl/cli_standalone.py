@@ -27,6 +27,24 @@ def _links(args: argparse.Namespace) -> tuple[str, ...]:
     return tuple(links)
 
 
+def _signing_key(args: argparse.Namespace) -> bytes | None:
+    """The key from --signing-key-file, --signing-key or $SITL_SIGNING_KEY (in that order); never echoed."""
+    import os
+
+    from sitl.link.signing import key_from_file, key_from_passphrase
+
+    if args.signing_key_file:
+        try:
+            return key_from_file(args.signing_key_file)
+        except (OSError, ValueError) as e:
+            raise ConfigError("--signing-key-file", "", "a readable file of 32 bytes or 64 hex digits",
+                              args.signing_key_file, detail=str(getattr(e, "strerror", None) or e)) from None
+    passphrase = args.signing_key or os.environ.get("SITL_SIGNING_KEY")
+    if passphrase is not None and not passphrase:
+        raise ConfigError("--signing-key", "", "a non-empty passphrase", "''")
+    return key_from_passphrase(passphrase) if passphrase else None
+
+
 def run_standalone(args: argparse.Namespace) -> int:
     from sitl.cli import _close_recording, _home, _open_recording, _speed
     from sitl.env import EnvironmentConfig
@@ -36,8 +54,14 @@ def run_standalone(args: argparse.Namespace) -> int:
     logging.basicConfig(level=getattr(logging, args.log_level.upper()), format="%(asctime)s %(levelname)s %(message)s")
     if args.count < 1:
         raise ConfigError("--count", "", "an integer ≥ 1", args.count)
+    links = _links(args)
+    for index in args.signing_setup_link or ():
+        if not 0 <= index < len(links):
+            raise ConfigError("--signing-setup-link", "", f"a link index in 0…{len(links) - 1}", index)
     config = StandaloneConfig(
-        links=_links(args),
+        links=links,
+        signing_key=_signing_key(args),
+        signing_setup_links=tuple(args.signing_setup_link or ()),
         speed=_speed(args.speed),
         style=args.identity,
         estimator=args.estimator,
@@ -71,7 +95,9 @@ def run_standalone(args: argparse.Namespace) -> int:
     speed = "as fast as possible" if config.speed is None else f"{config.speed:g}× real time"
     print(f"sitl: standalone {names}, {args.identity} identity, {speed}", flush=True)
     for link in standalone.links:
-        print(f"sitl:   MAVLink on {link.spec}", flush=True)
+        signed = ", signed (MAVLink 2 only)" if link.signed else ""
+        trusted = ", trusted for SETUP_SIGNING" if link.id in config.signing_setup_links else ""
+        print(f"sitl:   link {link.id}: MAVLink on {link.spec}{signed}{trusted}", flush=True)
     print(
         "sitl: connect QGroundControl (it listens on UDP 14550), `mavproxy.py --master=udpin:127.0.0.1:14550` "
         "or MAVSDK (`udpin://0.0.0.0:14540`); Ctrl-C to stop",

@@ -32,6 +32,7 @@ import numpy as np
 from sitl.control.interface import Battery, Event
 from sitl.env import EnvironmentConfig
 from sitl.link.datagram import DatagramLink, LinkSpec
+from sitl.link.signing import SETUP_SIGNING, sign_outgoing
 from sitl.world import World
 
 log = logging.getLogger("sitl.standalone")
@@ -51,6 +52,8 @@ class StandaloneConfig:
     telemetry_hz: float = 50.0  # how often the services see a snapshot (the fastest stream's rate)
     first_system_id: int = 1
     spacing_m: float = 3.0  # vehicles side by side, east of each other
+    signing_key: bytes | None = field(default=None, repr=False)  # MAVLink 2 signing on every link; never shown
+    signing_setup_links: tuple[int, ...] = ()  # links trusted to change the key with SETUP_SIGNING
 
 
 @dataclass
@@ -117,7 +120,7 @@ class Standalone:
         self.links: list[DatagramLink] = []
         try:
             for i, spec in enumerate(self.config.links):
-                self.links.append(DatagramLink(LinkSpec.parse(spec), i))
+                self.links.append(DatagramLink(LinkSpec.parse(spec), i, self.config.signing_key))
         except BaseException:
             self.close()
             raise
@@ -158,6 +161,8 @@ class Standalone:
             for link in self.links:
                 mav = mavlink.MAVLink(None, srcSystem=p.system_id, srcComponent=1)
                 mav.WIRE_PROTOCOL_VERSION = "2.0"
+                if link.verifier is not None:
+                    sign_outgoing(mav, link.verifier.key, link.id)
                 packers[(p.system_id, link.id)] = mav
         return packers
 
@@ -183,10 +188,26 @@ class Standalone:
             messages = link.poll()
             if not messages:
                 continue
-            for pilot in self.pilots:
-                t = pilot.world.time_us
-                for msg in messages:
-                    self._send(pilot, pilot.services.handle(msg, link.id, t))
+            for msg in messages:
+                if msg.get_msgId() == SETUP_SIGNING:
+                    self._setup_signing(link, msg)
+                    continue
+                for pilot in self.pilots:
+                    self._send(pilot, pilot.services.handle(msg, link.id, pilot.world.time_us))
+
+    def _setup_signing(self, link: DatagramLink, msg: Any) -> None:
+        """SETUP_SIGNING carries a key in clear: accepted only from a link the user trusts for it
+        (`signing_setup_links`), then every link signs and verifies with the new key."""
+        targeted = msg.target_system in (0, *[p.system_id for p in self.pilots])
+        if link.id not in self.config.signing_setup_links or not targeted:
+            link.rejections.reject("SETUP_SIGNING from an untrusted link")
+            return
+        key = bytes(msg.secret_key)
+        for each in self.links:
+            each.require_signing(key)
+            for p in self.pilots:
+                sign_outgoing(self._packers[(p.system_id, each.id)], key, each.id)
+        log.warning("%s: signing key changed by SETUP_SIGNING; every link now signs", link.label)
 
     # --- the step -----------------------------------------------------------------------
     @property

@@ -72,4 +72,5 @@ def mavlink2_gcs(port: int, system: int = 255, component: int = 190):
     )
     conn.mav = development.MAVLink(conn, srcSystem=system, srcComponent=component)
     conn.mav.WIRE_PROTOCOL_VERSION = "2.0"
+    conn.WIRE_PROTOCOL_VERSION = "2.0"  # else mavutil swaps in a fresh encoder on the first v2 frame
     return conn

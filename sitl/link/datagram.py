@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import development as mavlink
 
 from sitl.link.mavlink import Decoder
+from sitl.link.signing import Verifier
 from sitl.rejections import Rejections
 
 log = logging.getLogger("sitl.link")
@@ -71,12 +72,15 @@ class DatagramLink:
     """One UDP MAVLink link: `poll()` returns the verified messages that arrived, `send(frame)`
     sends one packed frame to the link's peer(s). Never raises for what the network does."""
 
-    def __init__(self, spec: LinkSpec | str, link_id: int) -> None:
+    def __init__(self, spec: LinkSpec | str, link_id: int, signing_key: bytes | None = None) -> None:
         self.spec = LinkSpec.parse(spec) if isinstance(spec, str) else spec
         self.id = link_id
         self.label = f"link {link_id} ({self.spec})"
         self.rejections = Rejections(f"MAVLink input on {self.label}")
         self.decoder = Decoder(rejections=self.rejections, dialect=mavlink)
+        self.verifier: Verifier | None = None
+        if signing_key is not None:
+            self.require_signing(signing_key)
         self.stats = LinkStats()
         self._clients: dict[tuple[str, int], float] = {}
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -91,6 +95,16 @@ class DatagramLink:
             raise LinkSpecError(f"{self.spec}: cannot open ({e.strerror or e})") from None
         self.sock.setblocking(False)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 1 << 20)
+
+    def require_signing(self, key: bytes) -> None:
+        """From now on only frames signed with `key` (or allow-listed) get through; MAVLink 1 never."""
+        self.verifier = Verifier(key, rejections=self.rejections)
+        self.decoder.verify = self.verifier.check
+        self.decoder.accept_v1 = False
+
+    @property
+    def signed(self) -> bool:
+        return self.verifier is not None
 
     def fileno(self) -> int:
         return self.sock.fileno()

@@ -12,6 +12,7 @@ is counted by reason.
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 from types import ModuleType
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -27,7 +28,11 @@ class Decoder:
     """Bytes in, verified MAVLink messages out; `rejected` counts what was refused and why."""
 
     def __init__(
-        self, accept_v1: bool = True, rejections: Rejections | None = None, dialect: ModuleType | None = None
+        self,
+        accept_v1: bool = True,
+        rejections: Rejections | None = None,
+        dialect: ModuleType | None = None,
+        verify: Callable[[bytearray], str | None] | None = None,
     ) -> None:
         # dialect: a pymavlink dialect module (default common); ground-station links use
         # pymavlink.dialects.v20.development, where pymavlink 2.4.50 keeps the Standard Modes messages
@@ -38,6 +43,9 @@ class Decoder:
         self.accept_v1 = accept_v1
         self.rejections = rejections or Rejections("MAVLink input")
         self.received = 0
+        # verify(frame) → None to accept, else the refusal (counted by the verifier): run after the
+        # CRC has proven the framing, so a refused frame is dropped whole, never rescanned
+        self.verify = verify
 
     @property
     def rejected(self) -> Counter[str]:
@@ -87,10 +95,14 @@ class Decoder:
                 i += 1
                 continue
             try:
-                msg = self._mav.decode(bytearray(buf[i : i + length]))
+                frame = bytearray(buf[i : i + length])
+                msg = self._mav.decode(frame)
             except Exception as e:
                 self.rejections.reject("bad CRC" if "CRC" in str(e) else "undecodable frame", count=1)
                 i += 1
+                continue
+            if self.verify is not None and self.verify(frame) is not None:
+                i += length
                 continue
             out.append(msg)
             self.received += 1
