@@ -552,12 +552,15 @@ class ResultsTable:
         self._file.flush()
         os.fsync(self._file.fileno())
 
-    def add(self, results: Sequence[ScenarioResult]) -> None:
-        """Append finished results (one fsync for the lot): after this returns they survive a kill."""
+    def add(self, results: Sequence[ScenarioResult], name: str | None = None) -> None:
+        """Append finished results (one fsync for the lot): after this returns they survive a kill.
+
+        `name`: the swept scenario's name for the key (a point may override `name` itself; the
+        plan is keyed by the scenario the sweep was given)."""
         rows = []
         for r in results:
             row = {k: _cell(v) for k, v in r.to_row().items()}
-            row[KEY_COLUMN] = run_key(r.name, r.seed, r.overrides)
+            row[KEY_COLUMN] = run_key(name or r.name, r.seed, r.overrides)
             rows.append(row)
             self.rows[row[KEY_COLUMN]] = row
         new = {c for row in rows for c in row} - set(self.header)
@@ -743,7 +746,7 @@ def sweep(
     tally = {"runs": 0, "passed": 0}
 
     def collect(results: list[ScenarioResult]) -> None:
-        table.add(results)
+        table.add(results, scenario.name)
         tally["runs"] += len(results)
         tally["passed"] += sum(1 for r in results if r.passed and not r.error)
         if bar is not None:
