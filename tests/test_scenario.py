@@ -88,13 +88,15 @@ def test_same_seed_bit_identical() -> None:
 
 
 def test_failure_messages_say_what_when_expected_actual() -> None:
-    s = hover(checks=[
-        {"kind": "altitude", "target": 8.0, "tolerance": 0.2, "from": 7.0, "to": 9.0},
-        {"kind": "mode", "mode": "rtl", "at": 5.0},
-        {"kind": "disarmed", "by": 12.0},
-        {"kind": "expect", "condition": "altitude > 100", "from": 2.0, "to": 3.0},
-        {"kind": "position", "position": [3.0, 0.0, -5.0], "radius_m": 0.5, "at": 8.0},
-    ])
+    s = hover(
+        checks=[
+            {"kind": "altitude", "target": 8.0, "tolerance": 0.2, "from": 7.0, "to": 9.0},
+            {"kind": "mode", "mode": "rtl", "at": 5.0},
+            {"kind": "disarmed", "by": 12.0},
+            {"kind": "expect", "condition": "altitude > 100", "from": 2.0, "to": 3.0},
+            {"kind": "position", "position": [3.0, 0.0, -5.0], "radius_m": 0.5, "at": 8.0},
+        ]
+    )
     result = s.run(seed=1)
     assert not result.passed and result.error is None
     by_check = {f.check: f for f in result.failures}
@@ -120,7 +122,7 @@ def test_bad_scenarios_are_one_line_errors(tmp_path: Path) -> None:
     bad.write_text('[[checks]]\nkind = "expect"\ncondition = "altitud > 3"\n')
     with pytest.raises(ConfigError, match="did you mean 'altitude'"):
         load(bad)
-    bad.write_text('durration = 3\n')
+    bad.write_text("durration = 3\n")
     with pytest.raises(ConfigError, match="did you mean 'duration'"):
         load(bad)
     result = hover(events=[{"at": 1.0, "fault": "motor", "rotor": 9}]).run()  # iris has 4 rotors
@@ -142,8 +144,7 @@ def test_conditions_delay_until_and_pause() -> None:
             {"at": 1.0, "command": "arm"},
             {"at": 1.5, "command": "takeoff", "altitude": 5.0},
             {"when": "altitude > 2.0", "delay": 0.5, "command": "pause"},
-            {"when": "altitude > 4.5", "environment": "wind", "speed": 3.0, "direction_deg": 0.0,
-             "until": "t > 7.0"},
+            {"when": "altitude > 4.5", "environment": "wind", "speed": 3.0, "direction_deg": 0.0, "until": "t > 7.0"},
         ],
         checks=[],
     )
@@ -165,12 +166,14 @@ def test_sensor_faults_layer_and_streams() -> None:
     """On the ground, disarmed: extra baro noise changes baro only; IMU and GPS draws are untouched;
     freeze repeats, failure drops, bias adds."""
     base = Scenario(name="ground", duration=2.0, estimator="filter")
-    faulted = base.replace(events=[
-        {"at": 0.5, "fault": "sensor", "sensor": "baro", "mode": "noise", "factor": 3.0},
-        {"at": 0.5, "fault": "sensor", "sensor": "gyro", "mode": "bias", "bias": [0.1, 0.0, 0.0]},
-        {"at": 0.5, "fault": "sensor", "sensor": "mag", "mode": "freeze"},
-        {"at": 1.0, "fault": "gps", "mode": "jump", "offset": [5.0, 0.0, 0.0], "duration": 0.5},
-    ])
+    faulted = base.replace(
+        events=[
+            {"at": 0.5, "fault": "sensor", "sensor": "baro", "mode": "noise", "factor": 3.0},
+            {"at": 0.5, "fault": "sensor", "sensor": "gyro", "mode": "bias", "bias": [0.1, 0.0, 0.0]},
+            {"at": 0.5, "fault": "sensor", "sensor": "mag", "mode": "freeze"},
+            {"at": 1.0, "fault": "gps", "mode": "jump", "offset": [5.0, 0.0, 0.0], "duration": 0.5},
+        ]
+    )
     a, b = base.start(seed=3), faulted.start(seed=3)
     a.run_until(1.2)
     b.run_until(1.2)
@@ -219,7 +222,8 @@ def test_px4_path_with_the_double() -> None:
         return [u * (1.08 if t < 1_500_000 else 1.0) for u in hover_u]
 
     s = Scenario(
-        name="px4_double", duration=3.0,
+        name="px4_double",
+        duration=3.0,
         controller={"kind": "px4", "listen_port": 0, "command_port": 9, "connect_timeout_s": 20.0},
         events=[
             {"at": 0.2, "command": "arm"},

@@ -104,9 +104,22 @@ def _fmt(value: Any, unit: str = "") -> str:
     return f"{value}{unit}"
 
 
-UNITS = {"altitude": " m", "agl": " m", "north": " m", "east": " m", "down": " m", "home_distance": " m",
-         "speed": " m/s", "ground_speed": " m/s", "climb_rate": " m/s", "tilt": "°", "yaw": "°", "wind_speed": " m/s",
-         "estimate_error": " m", "voltage": " V"}
+UNITS = {
+    "altitude": " m",
+    "agl": " m",
+    "north": " m",
+    "east": " m",
+    "down": " m",
+    "home_distance": " m",
+    "speed": " m/s",
+    "ground_speed": " m/s",
+    "climb_rate": " m/s",
+    "tilt": "°",
+    "yaw": "°",
+    "wind_speed": " m/s",
+    "estimate_error": " m",
+    "voltage": " V",
+}
 
 
 class Check:
@@ -139,7 +152,8 @@ class Check:
             start = self.spec.start_us
             return self.fail(
                 f"the run to reach its window (t = {_fmt((start or 0) * 1e-6)} s)",
-                f"the run ended at t = {end_us * 1e-6:.3f} s" if start is not None and start > end_us
+                f"the run ended at t = {end_us * 1e-6:.3f} s"
+                if start is not None and start > end_us
                 else "no step inside the window",
                 end_us,
             )
@@ -150,8 +164,17 @@ class Bounded(Check):
     """A value within [lo, hi] at every step of the window ("always") or at some step
     ("eventually"), optionally only while `gate(metrics)` holds (min AGL: in flight)."""
 
-    def __init__(self, spec: CheckSpec, of: str, lo: float, hi: float, mode: str = "always",
-                 expected: str | None = None, gate: Any = None, allow_unseen: bool = False) -> None:
+    def __init__(
+        self,
+        spec: CheckSpec,
+        of: str,
+        lo: float,
+        hi: float,
+        mode: str = "always",
+        expected: str | None = None,
+        gate: Any = None,
+        allow_unseen: bool = False,
+    ) -> None:
         super().__init__(spec)
         self.of, self.lo, self.hi, self.mode = of, lo, hi, mode
         self.gate = gate
@@ -261,7 +284,8 @@ class LandsNearHome(Check):
 
     def verdict(self, end_us: int, metrics: Metrics) -> CheckFailure | None:
         expected = f"a touchdown ≤ {self.radius:g} m from home" + (
-            f" by t = {self.spec.end_us * 1e-6:g} s" if self.spec.end_us is not None else "")
+            f" by t = {self.spec.end_us * 1e-6:g} s" if self.spec.end_us is not None else ""
+        )
         last = metrics.last
         if metrics.touchdown_us is None or (self.spec.end_us is not None and metrics.touchdown_us > self.spec.end_us):
             alt = _fmt(last.altitude if last else math.nan, " m")
@@ -293,8 +317,9 @@ class Position(Check):
             return None
         t, d, p = self.first
         where = ", ".join(f"{v:.2f}" for v in p)
-        return self.fail(f"within {self.radius:g} m of ({', '.join(f'{v:g}' for v in self.p)})",
-                         f"{d:.2f} m away at ({where})", t)
+        return self.fail(
+            f"within {self.radius:g} m of ({', '.join(f'{v:g}' for v in self.p)})", f"{d:.2f} m away at ({where})", t
+        )
 
 
 class Expect(Check):
@@ -323,8 +348,10 @@ class Expect(Check):
                 return None
             s = self.snap
             assert s is not None
-            actual = (f"false (altitude {s.altitude:.2f} m, speed {s.speed:.2f} m/s, tilt {s.tilt:.1f}°, "
-                      f"mode {s.mode or '?'}, armed {str(s.armed).lower()})")
+            actual = (
+                f"false (altitude {s.altitude:.2f} m, speed {s.speed:.2f} m/s, tilt {s.tilt:.1f}°, "
+                f"mode {s.mode or '?'}, armed {str(s.armed).lower()})"
+            )
             return self.fail(f"{text} at every step", actual, self.first)
         if self.met is not None:
             return None
@@ -350,8 +377,9 @@ class TouchdownSpeed(Check):
             return self.fail(f"a touchdown slower than {limit:g} m/s", "no touchdown", end_us)
         if metrics.touchdown_speed_mps <= limit:
             return None
-        return self.fail(f"a touchdown slower than {limit:g} m/s", f"{metrics.touchdown_speed_mps:.2f} m/s",
-                         metrics.touchdown_us)
+        return self.fail(
+            f"a touchdown slower than {limit:g} m/s", f"{metrics.touchdown_speed_mps:.2f} m/s", metrics.touchdown_us
+        )
 
 
 def make_check(spec: CheckSpec) -> Check:
@@ -369,8 +397,15 @@ def make_check(spec: CheckSpec) -> Check:
         return Bounded(spec, "tilt", -math.inf, a["limit_deg"], expected=f"tilt < {a['limit_deg']:g}°")
     if kind == "min_agl":
         default = spec.start_us is None and spec.end_us is None
-        return Bounded(spec, "agl", a["limit_m"], math.inf, expected=f"AGL ≥ {a['limit_m']:g} m",
-                       gate=(lambda m: m.in_flight) if default else None, allow_unseen=default)
+        return Bounded(
+            spec,
+            "agl",
+            a["limit_m"],
+            math.inf,
+            expected=f"AGL ≥ {a['limit_m']:g} m",
+            gate=(lambda m: m.in_flight) if default else None,
+            allow_unseen=default,
+        )
     if kind == "lands_near_home":
         return LandsNearHome(spec)
     if kind == "position":

@@ -56,8 +56,12 @@ class Snapshot:
 NAMES = tuple(f.name for f in fields(Snapshot))
 FUNCTIONS: dict[str, Callable[..., Any]] = {"abs": abs, "min": min, "max": max}
 _COMPARE = {
-    ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
-    ast.Eq: operator.eq, ast.NotEq: operator.ne,
+    ast.Lt: operator.lt,
+    ast.LtE: operator.le,
+    ast.Gt: operator.gt,
+    ast.GtE: operator.ge,
+    ast.Eq: operator.eq,
+    ast.NotEq: operator.ne,
 }
 _BINARY = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
 
@@ -89,7 +93,7 @@ def parse_condition(value: Any) -> Condition:
     return Condition(value.strip(), fn)
 
 
-def _compile(node: ast.AST) -> Callable[[Snapshot], Any]:  # noqa: C901 - one node kind per branch
+def _compile(node: ast.AST) -> Callable[[Snapshot], Any]:
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float, str, bool)):
         constant = node.value
         return lambda s: constant
@@ -106,8 +110,11 @@ def _compile(node: ast.AST) -> Callable[[Snapshot], Any]:  # noqa: C901 - one no
         return operator.attrgetter(name)
     if isinstance(node, ast.Compare):
         first = _compile(node.left)
-        rest = [(_COMPARE[type(op)], _compile(c)) for op, c in zip(node.ops, node.comparators, strict=True)
-                if type(op) in _COMPARE]
+        rest = [
+            (_COMPARE[type(op)], _compile(c))
+            for op, c in zip(node.ops, node.comparators, strict=True)
+            if type(op) in _COMPARE
+        ]
         if len(rest) != len(node.ops):
             raise ValueError("only <, <=, >, >=, ==, != comparisons")
 
@@ -136,7 +143,12 @@ def _compile(node: ast.AST) -> Callable[[Snapshot], Any]:  # noqa: C901 - one no
         op = _BINARY[type(node.op)]
         left, right = _compile(node.left), _compile(node.right)
         return lambda s: op(left(s), right(s))
-    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in FUNCTIONS and not node.keywords:
+    if (
+        isinstance(node, ast.Call)
+        and isinstance(node.func, ast.Name)
+        and node.func.id in FUNCTIONS
+        and not node.keywords
+    ):
         fn = FUNCTIONS[node.func.id]
         args = [_compile(a) for a in node.args]
         return lambda s: fn(*(a(s) for a in args))

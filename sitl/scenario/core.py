@@ -31,9 +31,15 @@ class Scenario:
     Keyword fields are the file's top-level keys (see `tests/scenarios/*.toml`); `data` may give
     them as one dict. Mistakes raise `ConfigError` (one line: source, key, expected, got)."""
 
-    def __init__(self, data: Mapping[str, Any] | None = None, *, source: str = "<python>",
-                 base_dir: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
-                 **fields: Any) -> None:
+    def __init__(
+        self,
+        data: Mapping[str, Any] | None = None,
+        *,
+        source: str = "<python>",
+        base_dir: str | Path | None = None,
+        overrides: Mapping[str, Any] | None = None,
+        **fields: Any,
+    ) -> None:
         merged = dict(data or {})
         merged.update(fields)
         self.data: dict[str, Any] = _normalise(merged)
@@ -92,13 +98,19 @@ class Scenario:
         return Scenario(data, source=self.source, base_dir=self.base_dir, overrides=self.overrides)
 
     # --- running ----------------------------------------------------------------------------
-    def start(self, seed: int | None = None, record: str | Path | None = None,
-              progress: Progress | None = None) -> ScenarioRun:
+    def start(
+        self, seed: int | None = None, record: str | Path | None = None, progress: Progress | None = None
+    ) -> ScenarioRun:
         """A step-controllable run (`step`, `run_until`, `pause`/`resume`, `finish`)."""
         return ScenarioRun(self.spec, seed=seed, record=record, progress=progress, overrides=self.overrides)
 
-    def run(self, seed: int | None = None, record: str | Path | None = None,
-            record_on_failure: str | Path | None = None, progress: Progress | None = None) -> ScenarioResult:
+    def run(
+        self,
+        seed: int | None = None,
+        record: str | Path | None = None,
+        record_on_failure: str | Path | None = None,
+        progress: Progress | None = None,
+    ) -> ScenarioResult:
         """Run to the end and judge. Never raises for a scenario's own problems: a run that
         cannot start or complete comes back with `error` set (and `passed` False).
 
@@ -115,8 +127,14 @@ class Scenario:
         except (ConfigError, ValueError, OSError, RuntimeError, ImportError) as e:
             if temporary is not None:
                 temporary.unlink(missing_ok=True)
-            return ScenarioResult(self.name, seed_used, False, overrides=dict(self.overrides),
-                                  error=f"{type(e).__name__}: {e}", wall_s=time.perf_counter() - wall0)
+            return ScenarioResult(
+                self.name,
+                seed_used,
+                False,
+                overrides=dict(self.overrides),
+                error=f"{type(e).__name__}: {e}",
+                wall_s=time.perf_counter() - wall0,
+            )
         result = run.finish()
         if temporary is not None and record_on_failure is not None:
             result = keep_recording_on_failure(result, temporary, Path(record_on_failure))

@@ -63,8 +63,14 @@ class ScenarioWind:
     def __getattr__(self, name: str) -> Any:
         return getattr(self.base, name)
 
-    def sample(self, time_us: int, dt_s: float, position_ned: np.ndarray, velocity_ned: np.ndarray,
-               ground_down: np.ndarray | float = 0.0) -> np.ndarray:
+    def sample(
+        self,
+        time_us: int,
+        dt_s: float,
+        position_ned: np.ndarray,
+        velocity_ned: np.ndarray,
+        ground_down: np.ndarray | float = 0.0,
+    ) -> np.ndarray:
         w = self.base.sample(time_us, dt_s, position_ned, velocity_ned, ground_down)
         if not (self.gusts or self.turbulence is not None or self.offset.any()):
             return w
@@ -142,8 +148,16 @@ class SensorFault(Active):
     noise (extra Gaussian so the total σ is k × the sensor's), a GPS report override (eph, fix),
     or a magnetic disturbance (an added field) — on one instance or all (instance None)."""
 
-    def __init__(self, text: str, layer: SensorLayer, kind: str, mode: str, instance: int | None,
-                 args: dict[str, Any], stream_key: int) -> None:
+    def __init__(
+        self,
+        text: str,
+        layer: SensorLayer,
+        kind: str,
+        mode: str,
+        instance: int | None,
+        args: dict[str, Any],
+        stream_key: int,
+    ) -> None:
         super().__init__(text)
         self.layer, self.kind, self.mode, self.instance, self.args = layer, kind, mode, instance, args
         self.frozen: dict[int, Any] = {}
@@ -152,7 +166,9 @@ class SensorFault(Active):
         world = layer.world
         suite = world.sensors
         family = "imu" if kind in ("accel", "gyro") else kind
-        fitted = {"imu": suite.imus, "baro": suite.baros, "mag": suite.mags, "gps": [suite.gps] if suite.gps else []}[family]
+        fitted = {"imu": suite.imus, "baro": suite.baros, "mag": suite.mags, "gps": [suite.gps] if suite.gps else []}[
+            family
+        ]
         if not fitted:
             raise ValueError(f"the vehicle has no {family} sensor to fault")
         if instance is not None and instance >= len(fitted):
@@ -167,15 +183,16 @@ class SensorFault(Active):
     def _stream(self, i: int, width: int) -> Any:
         if i not in self._noise:
             streams = self.layer.world.streams
-            self._noise[i] = streams.normal(f"scenario.{self.kind}", FAULT_STREAM_INSTANCE_BASE + self._stream_key * 16 + i,
-                                            "noise", width)
+            self._noise[i] = streams.normal(
+                f"scenario.{self.kind}", FAULT_STREAM_INSTANCE_BASE + self._stream_key * 16 + i, "noise", width
+            )
         return self._noise[i]
 
     def _extra(self, i: int, sigma: np.ndarray | float, width: int) -> np.ndarray:
         k = float(self.args["factor"])
         return np.asarray(sigma) * math.sqrt(max(k * k - 1.0, 0.0)) * self._stream(i, width).draw()
 
-    def apply(self, s: Any, i: int, world: World, layer: SensorLayer) -> Any:  # noqa: C901 - per sensor kind
+    def apply(self, s: Any, i: int, world: World, layer: SensorLayer) -> Any:
         if s is None or (self.instance is not None and i != self.instance):
             return s
         mode = self.mode
@@ -197,7 +214,7 @@ class SensorFault(Active):
         if self.kind in ("imu", "accel", "gyro"):
             accel, gyro = s.accel, s.gyro
             dt = sensor.schedule.period_s
-            for part in (("accel",) if self.kind == "accel" else ("gyro",) if self.kind == "gyro" else ("accel", "gyro")):
+            for part in ("accel",) if self.kind == "accel" else ("gyro",) if self.kind == "gyro" else ("accel", "gyro"):
                 value = accel if part == "accel" else gyro
                 if mode == "bias":
                     value = value + np.asarray(self.args["bias"], dtype=float)
@@ -217,8 +234,9 @@ class SensorFault(Active):
                 pressure = pressure + float(np.ravel(self.args["bias"])[0])
             elif mode == "noise":
                 pressure = pressure + self._extra(i, c.noise_pa, 1)[:, 0]
-            return dataclasses.replace(s, pressure_pa=pressure,
-                                       pressure_altitude_m=atmosphere.altitude_from_pressure(pressure))
+            return dataclasses.replace(
+                s, pressure_pa=pressure, pressure_altitude_m=atmosphere.altitude_from_pressure(pressure)
+            )
         if self.kind == "mag":
             field = s.field
             if mode == "bias":
@@ -236,8 +254,9 @@ class SensorFault(Active):
                 out = s
                 if self.args.get("eph") is not None:
                     eph = float(self.args["eph"])
-                    out = dataclasses.replace(out, eph_m=np.full_like(out.eph_m, eph),
-                                              epv_m=np.full_like(out.epv_m, 1.5 * eph))
+                    out = dataclasses.replace(
+                        out, eph_m=np.full_like(out.eph_m, eph), epv_m=np.full_like(out.epv_m, 1.5 * eph)
+                    )
                 if self.args.get("fix_type") is not None:
                     out = dataclasses.replace(out, fix_type=np.full_like(out.fix_type, int(self.args["fix_type"])))
                 return out
@@ -250,7 +269,10 @@ class SensorFault(Active):
             lat, lon, alt = ned_to_geodetic(ned, world.environment.home)
             n = ned.shape[0]
             return dataclasses.replace(
-                s, position_ned=ned, lat_deg=np.asarray(lat, float).reshape(n), lon_deg=np.asarray(lon, float).reshape(n),
+                s,
+                position_ned=ned,
+                lat_deg=np.asarray(lat, float).reshape(n),
+                lon_deg=np.asarray(lon, float).reshape(n),
                 alt_msl_m=np.asarray(alt, float).reshape(n),
             )
         return s
@@ -264,7 +286,9 @@ class MotorFault(Active):
         super().__init__(text)
         rotors = world.sim.params.rotors
         if rotor >= rotors.shape[1]:
-            raise ValueError(f"{world.vehicle.name} has {rotors.shape[1]} rotors (0…{rotors.shape[1] - 1}); no rotor {rotor}")
+            raise ValueError(
+                f"{world.vehicle.name} has {rotors.shape[1]} rotors (0…{rotors.shape[1] - 1}); no rotor {rotor}"
+            )
         self._rotors, self._rotor = rotors, rotor
         self._saved = rotors[:, rotor, P.EFFICIENCY].copy()
         rotors[:, rotor, P.EFFICIENCY] = efficiency

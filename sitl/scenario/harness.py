@@ -74,10 +74,7 @@ def resolve(function: Any) -> Callable[..., Controller]:
     module_name, _, attr = str(function).rpartition(":")
     if not module_name or not attr:
         raise ValueError(f"harness function must be 'module:function' or 'file.py:function', got {function!r}")
-    if module_name.endswith(".py"):
-        module = _load_file(Path(module_name))
-    else:
-        module = importlib.import_module(module_name)
+    module = _load_file(Path(module_name)) if module_name.endswith(".py") else importlib.import_module(module_name)
     try:
         return getattr(module, attr)  # type: ignore[no-any-return]
     except AttributeError:
@@ -106,8 +103,10 @@ def _reference_module() -> Any:
     except ImportError:
         path = Path(__file__).resolve().parents[2] / "tools" / "harness_pid.py"
         if not path.is_file():
-            raise ImportError("the reference controller tools/harness_pid.py is not available (a source checkout "
-                              "has it); give [controller] function = 'module:function'") from None
+            raise ImportError(
+                "the reference controller tools/harness_pid.py is not available (a source checkout "
+                "has it); give [controller] function = 'module:function'"
+            ) from None
         return _load_file(path)
 
 
@@ -161,9 +160,16 @@ class HarnessPilot:
         self._guide(run)
         if self.armed:
             obs = Observation(
-                time_us=world.time_us, position=s.position[0].copy(), velocity=s.velocity[0].copy(),
-                attitude=s.attitude[0].copy(), body_rate=s.body_rate[0].copy(), gyro=self._gyro,
-                readings=world.readings, setpoint=self.sp, armed=True, landed=bool(s.landed[0]),
+                time_us=world.time_us,
+                position=s.position[0].copy(),
+                velocity=s.velocity[0].copy(),
+                attitude=s.attitude[0].copy(),
+                body_rate=s.body_rate[0].copy(),
+                gyro=self._gyro,
+                readings=world.readings,
+                setpoint=self.sp,
+                armed=True,
+                landed=bool(s.landed[0]),
                 dt_s=world.sim.dt_us * 1e-6,
             )
             actuators = np.asarray(self.controller(obs), dtype=float)
@@ -181,17 +187,16 @@ class HarnessPilot:
         if self.mode == "offboard" and self._velocity is not None:
             self.sp.position = p.copy()
             self.sp.velocity = self._velocity.copy()
-        if self.mode == "mission" and self._waypoints:
-            if float(np.linalg.norm(p - self.sp.position)) < REACHED_M:
-                self._waypoints.pop(0)
-                if self._waypoints:
-                    self.sp.position = self._waypoints[0].copy()
-                elif self._mission_end == "land":
-                    self._land(run)
-                elif self._mission_end == "rtl":
-                    self._rtl(run)
-                else:
-                    self.mode = "hold"
+        if self.mode == "mission" and self._waypoints and float(np.linalg.norm(p - self.sp.position)) < REACHED_M:
+            self._waypoints.pop(0)
+            if self._waypoints:
+                self.sp.position = self._waypoints[0].copy()
+            elif self._mission_end == "land":
+                self._land(run)
+            elif self._mission_end == "rtl":
+                self._rtl(run)
+            else:
+                self.mode = "hold"
         if self.mode == "rtl" and math.hypot(float(p[0] - self._home[0]), float(p[1] - self._home[1])) < 1.0:
             self._land(run)
         if self.mode == "land":
@@ -237,7 +242,9 @@ class HarnessPilot:
             self.mode = "takeoff"
         elif name == "goto":
             yaw = a.get("yaw_deg")
-            self.sp = HarnessSetpoint(run.ned_of(a["position"]), yaw=math.radians(yaw) if yaw is not None else self.sp.yaw)
+            self.sp = HarnessSetpoint(
+                run.ned_of(a["position"]), yaw=math.radians(yaw) if yaw is not None else self.sp.yaw
+            )
             self.mode = "hold"
         elif name == "hold":
             self.sp = HarnessSetpoint(p, yaw=self.sp.yaw)

@@ -39,12 +39,34 @@ SENSOR_KINDS = ("imu", "accel", "gyro", "baro", "mag", "gps")
 SENSOR_MODES = ("failure", "freeze", "bias", "noise")
 GPS_MODES = ("loss", "degrade", "jump")
 TOP_KEYS = (
-    "name", "description", "vehicle", "seed", "duration", "rate_hz", "estimator", "controller", "home", "wind",
-    "params", "events", "checks", "initial",
+    "name",
+    "description",
+    "vehicle",
+    "seed",
+    "duration",
+    "rate_hz",
+    "estimator",
+    "controller",
+    "home",
+    "wind",
+    "params",
+    "events",
+    "checks",
+    "initial",
 )
 CHECK_KINDS = (
-    "altitude", "value", "max_tilt", "min_agl", "lands_near_home", "position", "mode", "disarmed", "armed", "expect",
-    "metric", "touchdown_speed",
+    "altitude",
+    "value",
+    "max_tilt",
+    "min_agl",
+    "lands_near_home",
+    "position",
+    "mode",
+    "disarmed",
+    "armed",
+    "expect",
+    "metric",
+    "touchdown_speed",
 )
 
 
@@ -113,7 +135,7 @@ class Parsed:
 
 def _steps_us(seconds: float, dt_us: int) -> int:
     """Sim seconds → integer µs on the nearest step (events fire exactly on a step)."""
-    return int(round(seconds * 1e6 / dt_us)) * dt_us
+    return round(seconds * 1e6 / dt_us) * dt_us
 
 
 def _normalise(data: Mapping[str, Any]) -> dict[str, Any]:
@@ -261,16 +283,25 @@ def parse(data: Mapping[str, Any], source: str, base_dir: Path | None = None) ->
     initial_table.finish()
 
     events = tuple(
-        _event(Section(e, source, f"events.{i}"), i, dt_us, duration_us)
-        for i, e in enumerate(_list(top, "events"))
+        _event(Section(e, source, f"events.{i}"), i, dt_us, duration_us) for i, e in enumerate(_list(top, "events"))
     )
-    checks = tuple(
-        _check(Section(c, source, f"checks.{i}"), i, dt_us) for i, c in enumerate(_list(top, "checks"))
-    )
+    checks = tuple(_check(Section(c, source, f"checks.{i}"), i, dt_us) for i, c in enumerate(_list(top, "checks")))
     top.finish()
     return Parsed(
-        name, description, vehicle, voverrides, seed, duration_us, dt_us, estimator, controller, environment, params,
-        initial, events, checks,
+        name,
+        description,
+        vehicle,
+        voverrides,
+        seed,
+        duration_us,
+        dt_us,
+        estimator,
+        controller,
+        environment,
+        params,
+        initial,
+        events,
+        checks,
     )
 
 
@@ -355,7 +386,9 @@ def _event(s: Section, index: int, dt_us: int, duration_us: int) -> EventSpec:
     duration = None
     if s.has("duration"):
         if action == "command":
-            raise s.error("duration", "no duration for a command (faults and environment changes only)", s.raw("duration"))
+            raise s.error(
+                "duration", "no duration for a command (faults and environment changes only)", s.raw("duration")
+            )
         duration = _steps_us(s.number("duration", positive=True), dt_us)
     until = _when(s, "until")
     if until is not None and action == "command":
@@ -541,8 +574,10 @@ def describe_check(kind: str, a: dict[str, Any], start: int | None, end: int | N
             body = f"{what} {a['target']:g} ± {a['tolerance']:g}{unit}"
         else:
             lo, hi = a["min"], a["max"]
-            body = f"{what} in [{lo:g}, {hi:g}]{unit}" if math.isfinite(lo) and math.isfinite(hi) else (
-                f"{what} ≥ {lo:g}{unit}" if math.isfinite(lo) else f"{what} ≤ {hi:g}{unit}"
+            body = (
+                f"{what} in [{lo:g}, {hi:g}]{unit}"
+                if math.isfinite(lo) and math.isfinite(hi)
+                else (f"{what} ≥ {lo:g}{unit}" if math.isfinite(lo) else f"{what} ≤ {hi:g}{unit}")
             )
         if a.get("mode") == "eventually":
             body = "eventually " + body

@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from sitl.control.interface import MissionItem, Mode, Setpoint
 from sitl.control import mission as M
+from sitl.control.interface import MissionItem, Mode, Setpoint
 
 FRAME_LOCAL_NED = 1
 FRAME_MISSION = 2
@@ -49,11 +49,19 @@ def mission_items(run: Any, args: dict[str, Any]) -> list[MissionItem]:
     def item_at(point: dict[str, Any], command: int, hold: float = 0.0) -> None:
         if "ned" in point:
             n, e, d = point["ned"]
-            add(frame=FRAME_LOCAL_NED, command=command, param1=hold, x=float(n), y=float(e), z=float(d),
-                param4=math.nan)
+            add(
+                frame=FRAME_LOCAL_NED, command=command, param1=hold, x=float(n), y=float(e), z=float(d), param4=math.nan
+            )
         else:
-            add(frame=FRAME_GLOBAL_RELATIVE_ALT_INT, command=command, param1=hold, x=point["lat"], y=point["lon"],
-                z=point["alt"], param4=math.nan)
+            add(
+                frame=FRAME_GLOBAL_RELATIVE_ALT_INT,
+                command=command,
+                param1=hold,
+                x=point["lat"],
+                y=point["lon"],
+                z=point["alt"],
+                param4=math.nan,
+            )
 
     if args.get("takeoff", True):
         item_at(points[0], M.NAV_TAKEOFF)

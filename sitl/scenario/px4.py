@@ -40,8 +40,19 @@ log = logging.getLogger("sitl.scenario")
 
 PX4_SIMULATOR_PORT = 4560
 PX4_GCS_PORT = 18570
-_MODES = {(3, 0): "position", (4, 3): "hold", (4, 2): "takeoff", (4, 4): "mission", (4, 5): "rtl", (4, 6): "land",
-          (6, 0): "offboard", (2, 0): "altitude", (1, 0): "manual", (7, 0): "stabilized", (4, 1): "ready"}
+_MODES = {
+    (3, 0): "position",
+    (4, 3): "hold",
+    (4, 2): "takeoff",
+    (4, 4): "mission",
+    (4, 5): "rtl",
+    (4, 6): "land",
+    (6, 0): "offboard",
+    (2, 0): "altitude",
+    (1, 0): "manual",
+    (7, 0): "stabilized",
+    (4, 1): "ready",
+}
 SETPOINT_PERIOD_US = 50_000  # offboard setpoints at 20 Hz of sim time (PX4 needs > 2 Hz)
 
 
@@ -61,8 +72,12 @@ class Px4Pilot:
         self.step_timeout_s = float(o.get("step_timeout_s", 10.0))
         speed = o.get("lockstep_speed")
         port = int(o.get("listen_port", PX4_SIMULATOR_PORT + self.instance))
-        self.server = VehicleServer(run.world, LockstepConfig(speed=speed, system_id=self.instance + 1),
-                                    f"scenario {run.spec.name} (PX4 instance {self.instance})", dict(run.spec.initial))
+        self.server = VehicleServer(
+            run.world,
+            LockstepConfig(speed=speed, system_id=self.instance + 1),
+            f"scenario {run.spec.name} (PX4 instance {self.instance})",
+            dict(run.spec.initial),
+        )
         self.endpoint = Endpoint(self.server, "tcp", host, port)
         self.port = self.endpoint.port
         self._stepped = threading.Semaphore(0)
@@ -79,8 +94,9 @@ class Px4Pilot:
         self._next_setpoint_us = 0
         self._mission: list[Any] = []
         command_port = int(o.get("command_port", PX4_GCS_PORT + self.instance))
-        self.mav = mavutil.mavlink_connection(f"udpout:{host}:{command_port}", source_system=255,
-                                              source_component=190, dialect="common")
+        self.mav = mavutil.mavlink_connection(
+            f"udpout:{host}:{command_port}", source_system=255, source_component=190, dialect="common"
+        )
         self._reader = threading.Thread(target=self._read, name="sitl-scenario-px4-mavlink", daemon=True)
         self._reader.start()
         self.endpoint.start()
@@ -101,9 +117,14 @@ class Px4Pilot:
             self._holding = False
         timeout = self.connect_timeout_s if self._first else self.step_timeout_s
         if not self._stepped.acquire(timeout=timeout):
-            what = (f"PX4 did not connect to tcp:{self.endpoint.host}:{self.port} within {timeout:g} s "
-                    "(start PX4 SITL with PX4_SIMULATOR=none)") if self._first else (
-                f"PX4 stopped stepping for {timeout:g} s")
+            what = (
+                (
+                    f"PX4 did not connect to tcp:{self.endpoint.host}:{self.port} within {timeout:g} s "
+                    "(start PX4 SITL with PX4_SIMULATOR=none)"
+                )
+                if self._first
+                else (f"PX4 stopped stepping for {timeout:g} s")
+            )
             raise RuntimeError(what)
         self._first = False
         self._holding = True
@@ -184,9 +205,21 @@ class Px4Pilot:
         elif name == "goto":
             lat, lon, alt = self._global(run, run.ned_of(a["position"]))
             yaw = a.get("yaw_deg")
-            self.mav.mav.command_int_send(self.instance + 1, 1, 0, 192, 0, 0, a.get("speed") or -1.0, 1.0, 0.0,
-                                          nan if yaw is None else math.radians(yaw), int(lat * 1e7), int(lon * 1e7),
-                                          alt)
+            self.mav.mav.command_int_send(
+                self.instance + 1,
+                1,
+                0,
+                192,
+                0,
+                0,
+                a.get("speed") or -1.0,
+                1.0,
+                0.0,
+                nan if yaw is None else math.radians(yaw),
+                int(lat * 1e7),
+                int(lon * 1e7),
+                alt,
+            )
         elif name == "mission":
             from .pilots import mission_items
 
@@ -218,8 +251,23 @@ class Px4Pilot:
             frame, x, y, z = 0, int(lat * 1e7), int(lon * 1e7), alt  # PX4 refuses LOCAL_NED items
         else:
             frame, x, y, z = item.frame, int(item.x * 1e7), int(item.y * 1e7), item.z
-        self.mav.mav.mission_item_int_send(self.instance + 1, 1, seq, frame, item.command, 0, 1, item.param1,
-                                           item.param2, item.param3, item.param4, x, y, z, 0)
+        self.mav.mav.mission_item_int_send(
+            self.instance + 1,
+            1,
+            seq,
+            frame,
+            item.command,
+            0,
+            1,
+            item.param1,
+            item.param2,
+            item.param3,
+            item.param4,
+            x,
+            y,
+            z,
+            0,
+        )
 
     def stream_setpoint(self, run: Any, sp: Any) -> None:
         t = run.time_us
@@ -233,5 +281,20 @@ class Px4Pilot:
         mask |= 0 if sp.yaw is not None else 1 << 10
         mask |= 1 << 11
         self.mav.mav.set_position_target_local_ned_send(
-            t // 1000 & 0xFFFFFFFF, self.instance + 1, 1, 1, mask, float(p[0]), float(p[1]), float(p[2]),
-            float(v[0]), float(v[1]), float(v[2]), 0.0, 0.0, 0.0, sp.yaw if sp.yaw is not None else 0.0, 0.0)
+            t // 1000 & 0xFFFFFFFF,
+            self.instance + 1,
+            1,
+            1,
+            mask,
+            float(p[0]),
+            float(p[1]),
+            float(p[2]),
+            float(v[0]),
+            float(v[1]),
+            float(v[2]),
+            0.0,
+            0.0,
+            0.0,
+            sp.yaw if sp.yaw is not None else 0.0,
+            0.0,
+        )

@@ -15,8 +15,10 @@ Nothing here reads a wall clock: the same scenario and seed give the same bits.
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import math
+import os
 import shutil
 import tempfile
 from collections.abc import Callable
@@ -62,9 +64,16 @@ class ScenarioRun:
     to the end or the next pause; `finish()` always runs to the end and judges the checks.
     """
 
-    def __init__(self, parsed: Parsed, *, seed: int | None = None, record: str | Path | None = None,
-                 progress: Progress | None = None, overrides: dict[str, Any] | None = None,
-                 source_data: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        parsed: Parsed,
+        *,
+        seed: int | None = None,
+        record: str | Path | None = None,
+        progress: Progress | None = None,
+        overrides: dict[str, Any] | None = None,
+        source_data: dict[str, Any] | None = None,
+    ) -> None:
         from sitl.world import World
 
         self.spec = parsed
@@ -77,8 +86,14 @@ class ScenarioRun:
         self.error: str | None = None
         self.dt_us = parsed.dt_us
         self.end_us = parsed.duration_us
-        self.world = World(parsed.vehicle, 1, seed=self.seed, environment=parsed.environment, dt_us=parsed.dt_us,
-                           overrides=parsed.vehicle_overrides or None)
+        self.world = World(
+            parsed.vehicle,
+            1,
+            seed=self.seed,
+            environment=parsed.environment,
+            dt_us=parsed.dt_us,
+            overrides=parsed.vehicle_overrides or None,
+        )
         self.world.reset(**parsed.initial)
         self.vehicle = self.world.vehicle
         start = np.array(parsed.initial.get("position", [0.0, 0.0, 0.0]), dtype=float)
@@ -146,7 +161,7 @@ class ScenarioRun:
 
     def run_until(self, t_s: float) -> ScenarioRun:
         """Step until sim time t_s (on a step), the end, or a pause."""
-        target = min(int(round(t_s * 1e6 / self.dt_us)) * self.dt_us, self.end_us)
+        target = min(round(t_s * 1e6 / self.dt_us) * self.dt_us, self.end_us)
         self._paused = False
         while self.time_us < target and not self.done and not self._paused:
             self._step_once()
@@ -321,7 +336,9 @@ class ScenarioRun:
             t=self.time_s,
             altitude=-(pd - float(self.home_ned[2])),
             agl=ground - pd,
-            north=pn, east=pe, down=pd,
+            north=pn,
+            east=pe,
+            down=pd,
             speed=math.sqrt(vn * vn + ve * ve + vd * vd),
             ground_speed=math.hypot(vn, ve),
             climb_rate=-vd,
@@ -346,8 +363,9 @@ class ScenarioRun:
         if "ned" in point:
             return np.asarray(point["ned"], dtype=float)
         home = self.world.environment.home
-        ned = geodetic_to_ned(np.array(point["lat"]), np.array(point["lon"]),
-                              np.array(home.altitude_m + point["alt"]), home)
+        ned = geodetic_to_ned(
+            np.array(point["lat"]), np.array(point["lon"]), np.array(home.altitude_m + point["alt"]), home
+        )
         return np.asarray(ned, dtype=float).reshape(3)
 
     def stream(self, until_us: int, sp: Setpoint) -> None:
@@ -364,10 +382,14 @@ class ScenarioRun:
         from sitl.viz.sinks import Recording
 
         self.recording_handle = Recording([f"save:{path}"], name=f"scenario {self.spec.name} (seed {self.seed})")
-        armed = (lambda: bool(self.pilot.armed))
+
+        def armed() -> bool:
+            return bool(self.pilot.armed)
+
         self.recorder = FlightRecorder(self.world, self.recording_handle, armed=armed, attach=True)
         self.recorder.event(f"scenario {self.spec.name}, seed {self.seed}")
         if hasattr(self.pilot, "setpoint_ned"):
+
             def setpoint(world: Any) -> None:
                 target = self.pilot.setpoint_ned()
                 if target is not None:
@@ -376,10 +398,8 @@ class ScenarioRun:
             self.world.add_observer(setpoint)
 
     def _close(self) -> None:
-        try:
+        with contextlib.suppress(Exception):  # a pilot that cannot close must not hide the result
             self.pilot.close()
-        except Exception:
-            pass
         if self.recorder is not None:
             for f in self._result_failures_for_log():
                 self.recorder.event(f"FAILED {f.message}", "ERROR")
@@ -429,9 +449,9 @@ def keep_recording_on_failure(result: ScenarioResult, temporary: Path, directory
 
 
 def temporary_recording() -> Path:
-    handle = tempfile.NamedTemporaryFile(prefix="sitl-scenario-", suffix=".rrd", delete=False)
-    handle.close()
-    return Path(handle.name)
+    fd, name = tempfile.mkstemp(prefix="sitl-scenario-", suffix=".rrd")
+    os.close(fd)
+    return Path(name)
 
 
 def _safe(name: str) -> str:
