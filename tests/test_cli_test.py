@@ -122,7 +122,7 @@ def test_failing_and_malformed_scenarios(suite: Path, tmp_path: Path) -> None:
     assert failure is not None
     assert failure.get("message", "").startswith("altitude 50 ± 0.1 m from t = 2 s to 3 s: expected")
     assert "too_high (seed 3): FAILED" in (failure.text or "")
-    props = {p.get("name"): p.get("value") for p in cases["too_high"].iter("property")}
+    props = {p.get("name", ""): p.get("value", "") for p in cases["too_high"].iter("property")}
     assert props["seed"] == "3" and props["sitl_recording"] == "rec/too_high-seed3.rrd"
     assert float(props["sim_time_s"]) == pytest.approx(3.0)
     assert cases["sits_still"].find("failure") is None and cases["sits_still"].find("error") is None

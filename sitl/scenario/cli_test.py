@@ -198,7 +198,7 @@ class _Bar:
         self._total = float(total_s or 1.0)
         self._shown = 0.0
         if enabled:
-            from tqdm import tqdm
+            from tqdm import tqdm  # type: ignore[import-untyped]
 
             self._bar = tqdm(
                 total=round(self._total, 3),
@@ -245,7 +245,7 @@ def run_entry(
         kwargs["record_on_failure"] = record_dir
     start = time.perf_counter()
     try:
-        result = scenario.run(**kwargs)
+        result: ScenarioResult = scenario.run(**kwargs)
     except Exception as e:  # reported as this scenario's error, one line
         return ScenarioResult(
             name=entry.name,
@@ -426,11 +426,14 @@ def test_command(args: argparse.Namespace) -> int:
     for e in broken:
         print(f"sitl: error: {e.load_error}", file=err)
     if args.list:
-        for e in entries:
-            if e.load_error is None:
-                dur = _duration_s(e.scenario)
-                extra = f"  {dur:g} s" if dur else ""
-                print(f"{e.name:<32} {e.path}{extra}", file=out)
+        good = [e for e in entries if e.load_error is None]
+        wn = max((len(e.name) for e in good), default=0)
+        wp = max((len(str(e.path)) for e in good), default=0)
+        for e in good:
+            dur = _duration_s(e.scenario)
+            extra = f"  {dur:>6g} s" if dur else ""
+            controller = getattr(e.scenario, "controller", "")
+            print(f"{e.name:<{wn}}  {e.path!s:<{wp}}{extra}  {controller}".rstrip(), file=out)
         print(f"{len(entries) - len(broken)} scenario(s)" + (f", {len(broken)} error(s)" if broken else ""), file=out)
         return EXIT_USAGE if broken else EXIT_OK
 

@@ -157,7 +157,7 @@ class TestRecordings:
 
 def _state(request: pytest.FixtureRequest) -> TestRecordings:
     """This test's TestRecordings, created on first use with the marker's seed/record applied."""
-    item = request.node
+    item: pytest.Item = request.node
     if TEST_STATE not in item.stash:
         settings = request.config.stash[SETTINGS]
         mark = _mark_kwargs(item)
@@ -386,7 +386,7 @@ class ScenarioRunner:
         if overrides:
             scenario = scenario.with_overrides(overrides)
         state = _state(self._request)
-        result = scenario.run(
+        result: ScenarioResult = scenario.run(
             seed=state.seed if seed is None else seed, record=_record_path(self._request), progress=progress
         )
         self.results.append(result)
