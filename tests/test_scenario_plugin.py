@@ -165,6 +165,11 @@ def test_seed_option_marker_and_record_modes(pytester: pytest.Pytester) -> None:
     assert "sitl recording:" not in result.stdout.str()
     assert not (pytester.path / "none").exists()
 
+    pytester.makepyfile(test_green="def test_ok(sitl_vehicle):\n    sitl_vehicle.step(10)\n")
+    result = pytester.runpytest_inprocess("test_green.py")
+    result.assert_outcomes(passed=1)
+    assert not (pytester.path / ".sitl-recordings").exists()  # a green run leaves nothing behind
+
 
 def test_marker_and_options_are_registered(pytester: pytest.Pytester) -> None:
     pytester.makepyfile(

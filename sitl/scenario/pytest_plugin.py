@@ -206,8 +206,9 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
     if report.failed:
         state.failed = True
         _note_failure(state, report)
-        if state.paths and state.record != "never":
-            footer = _footer(state.paths)
+        written = [p for p in state.paths if p.is_file()]  # a run that failed to start left no file
+        if written and state.record != "never":
+            footer = _footer(written)
             longrepr = report.longrepr
             if hasattr(longrepr, "addsection"):
                 longrepr.addsection("sitl", footer)  # type: ignore[union-attr]
@@ -260,13 +261,27 @@ def pytest_terminal_summary(terminalreporter: Any, config: pytest.Config) -> Non
 # ------------------------------------------------------------------------------------ fixtures
 
 
+_CREATED_DIR = pytest.StashKey[Path]()
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    """A record directory this session created and left empty (every test passed) is removed, so
+    a green run leaves nothing behind."""
+    created = session.config.stash.get(_CREATED_DIR, None)
+    if created is not None:
+        with contextlib.suppress(OSError):
+            created.rmdir()  # only succeeds when empty
+
+
 def _record_path(request: pytest.FixtureRequest) -> Path | None:
     """A fresh recording path for one run of this test, or None when this test records nothing."""
     state = _state(request)
     if state.record == "never":
         return None
     record_dir = request.config.stash[SETTINGS].record_dir
-    record_dir.mkdir(parents=True, exist_ok=True)
+    if not record_dir.exists():
+        record_dir.mkdir(parents=True, exist_ok=True)
+        request.config.stash[_CREATED_DIR] = record_dir
     path = state.new_path(record_dir)
     with contextlib.suppress(OSError):
         path.unlink()  # a stale file from an earlier session must not pass for this run's
