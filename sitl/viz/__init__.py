@@ -10,7 +10,8 @@
 `sitl view FILE.rrd` opens a recording. Modules: `recorder` (what is logged, batching),
 `sinks` (the SINK syntax, binding, clean closing), `blueprint` (the default layout),
 `columns` (fast `send_columns` columns), `readback` (an .rrd back into numpy, for tests),
-`bench` (the recorder's cost per step), `importers` (`sitl import-log`). Names below are
+`bench` (the recorder's cost per step), `importers` (`sitl import-log`), `screenshot` (a
+headless viewer that renders a recording to PNG, for checks and the README). Names below are
 imported on first use, so `import sitl.viz.<module>` stays as light as that module.
 """
 
@@ -28,6 +29,7 @@ _EXPORTS = {
     "parse_sink": "sitl.viz.sinks",
     "default_blueprint": "sitl.viz.blueprint",
     "read_rrd": "sitl.viz.readback",
+    "HeadlessViewer": "sitl.viz.screenshot",
 }
 
 __all__ = sorted(_EXPORTS)
