@@ -85,9 +85,32 @@ def check_batchable(scenario: Any) -> None:
 
 
 class _Snap:
-    """The runner's `Snapshot` for N rows: one (N,) array per field."""
+    """The runner's `Snapshot` for N rows: one (N,) array per field (and cos_tilt, for the exact
+    max tilt)."""
 
-    def __init__(self, **fields: Any) -> None:
+    t: np.ndarray
+    altitude: np.ndarray
+    agl: np.ndarray
+    north: np.ndarray
+    east: np.ndarray
+    down: np.ndarray
+    speed: np.ndarray
+    ground_speed: np.ndarray
+    climb_rate: np.ndarray
+    cos_tilt: np.ndarray
+    tilt: np.ndarray
+    yaw: np.ndarray
+    home_distance: np.ndarray
+    armed: np.ndarray
+    landed: np.ndarray
+    battery: np.ndarray
+    voltage: np.ndarray
+    wind_speed: np.ndarray
+    estimate_valid: np.ndarray
+    estimate_error: np.ndarray
+    gps_fix: np.ndarray
+
+    def __init__(self, **fields: np.ndarray) -> None:
         self.__dict__.update(fields)
 
 
@@ -266,7 +289,8 @@ class _Check:
             c.state = None if self.state_t[i] < 0 else (int(self.state_t[i]), bool(self.state_armed[i]))
         elif isinstance(c, Position):
             c.first = None if self.first_t[i] < 0 else (
-                int(self.first_t[i]), float(self.first_d[i]), tuple(float(x) for x in self.first_p[i]))
+                int(self.first_t[i]), float(self.first_d[i]),
+                (float(self.first_p[i, 0]), float(self.first_p[i, 1]), float(self.first_p[i, 2])))
         return c.verdict(end_us, metrics)
 
 

@@ -105,7 +105,7 @@ class BatchStack:
 
     def _position_ok(self) -> np.ndarray:
         # a truth estimate is always valid; finite unless the state is not
-        ok = np.isfinite(self.est[:, 0:6]).all(axis=1)
+        ok = np.asarray(np.isfinite(self.est[:, 0:6]).all(axis=1))
         return ok if self.have_estimate else np.zeros(self.count, bool)
 
     def _current_yaw(self, i: int) -> float:
@@ -223,7 +223,7 @@ class BatchStack:
         e[:, 10:13] = truth.body_rate
         self.landed_est = np.asarray(landed, dtype=bool).copy()
         self.remaining = np.asarray(remaining, dtype=float).copy()
-        finite = np.isfinite(e).all(axis=1)
+        finite = np.asarray(np.isfinite(e).all(axis=1))
         self._detect_landing(finite)
         armed = self.armed
         if armed.any():

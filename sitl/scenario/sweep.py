@@ -402,7 +402,7 @@ class DaskExecutor:
             window = self.window or 2 * cores
             scattered = client.scatter(scenario, broadcast=True)
             queue = deque(tasks)
-            meta: dict[str, Task] = {}
+            meta: dict[Any, Task] = {}
 
             def submit() -> Any:
                 task = queue.popleft()
