@@ -132,14 +132,15 @@ def test_failing_tests_keep_a_valid_recording_named_in_the_report(pytester: pyte
 
 
 def test_seed_option_marker_and_record_modes(pytester: pytest.Pytester) -> None:
-    pytester.makefile(".toml", too_high=FAILING_SCENARIO)
     pytester.makepyfile(
         test_seeds="""
         import pytest
         from pathlib import Path
 
+        from sitl.scenario import Scenario
+
         def test_session_seed(sitl_vehicle, sitl_seed, sitl_scenario):
-            result = sitl_scenario("too_high.toml")
+            result = sitl_scenario(Scenario(name="python_made", duration=0.5))  # a Scenario object, not a file
             Path(f"seed-session.txt").write_text(f"{sitl_seed} {sitl_vehicle.seed} {result.seed}")
 
         @pytest.mark.sitl(seed=11)
