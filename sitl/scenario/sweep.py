@@ -240,11 +240,13 @@ def run_one(scenario: Runnable, seed: int, overrides: Point) -> ScenarioResult:
 def execute(scenario: Runnable, task: Task) -> list[ScenarioResult]:
     """What a worker does with a task (module level so that processes and Dask can pickle it)."""
     if task.batch:
-        from sitl.scenario.batch import run_batch
+        from sitl.scenario.batch import BatchUnsupportedError, run_batch
 
         t0 = time.perf_counter()
         try:
             return run_batch(scenario, list(task.seeds), dict(task.overrides))
+        except BatchUnsupportedError:  # this point's overrides left the subset: one run per seed
+            return [run_one(scenario, s, task.overrides) for s in task.seeds]
         except Exception as e:  # the whole batch failed: every seed gets the error, none is lost
             wall = time.perf_counter() - t0
             return [error_result(scenario.name, s, task.overrides, _one_line(e), wall) for s in task.seeds]
