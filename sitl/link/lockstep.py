@@ -127,6 +127,7 @@ class VehicleServer:
         self.hil = HilEncoder(0)
         self._next_truth_us = self._next_heartbeat_us = self.world.time_us
         self.lockstep = False
+        self.waiting_since = None  # a stall of the previous session is not this one's to resume
         self._armed = False
         self._controls[:] = 0.0
         self._controls_time_us = -1
@@ -199,7 +200,10 @@ class VehicleServer:
                         self.waiting_since = None
                     return True
             now = time.monotonic()
-            if now >= next_report and self._preempt is not None and self._preempt():
+            # a waiting peer is looked for at every wait once the stall is due, not only at the
+            # (doubling) reports: a PX4 rebooted a minute into a hang is served at once, not in 30 s
+            stalled = now - started >= self.config.stall_timeout_s
+            if stalled and self._preempt is not None and self._preempt():
                 log.warning(
                     "%s: a new peer is waiting while %s is silent: ending the stalled session", self.label, peer.label
                 )
