@@ -241,12 +241,12 @@ class VehicleServer:
             self._armed = bool(msg.mode & ARMED)
             self.lockstep = True
             return True
-        if (
-            name == "COMMAND_LONG"
-            and int(msg.command) == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL
-            and int(msg.param1) == mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
-            and math.isfinite(msg.param2)
-        ):
+        if name == "COMMAND_LONG" and int(msg.command) == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            if not (math.isfinite(msg.param1) and math.isfinite(msg.param2)):  # int(NaN) would end the session
+                self.rejections.reject("malformed message interval", f"{msg.param1}, {msg.param2}")
+                return False
+            if int(msg.param1) != mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION:
+                return False
             self._truth_interval = None if msg.param2 < 0 else max(int(msg.param2), self.world.sim.dt_us)
             log.info("%s: HIL_STATE_QUATERNION every %s µs, as asked", self.label, self._truth_interval)
         return False
