@@ -146,8 +146,8 @@ class _Status:
             print(
                 f"  t {standalone.time_us * 1e-6:8.1f} s  system {p.system_id}: {p.stack.mode.value:<8} "
                 f"{'armed' if p.stack.armed else 'disarmed':<8} {p.stack.landed_state.name.lower():<9} "
-                f"alt {-float(s.position[0, 2]):6.2f} m  "
-                f"N {float(s.position[0, 0]):7.2f} E {float(s.position[0, 1]):7.2f}",
+                f"alt {-float(s.position[0, 2]) + 0.0:6.2f} m  "
+                f"N {float(s.position[0, 0]) + 0.0:7.2f} E {float(s.position[0, 1]) + 0.0:7.2f}",
                 flush=True,
             )
 

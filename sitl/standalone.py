@@ -37,6 +37,8 @@ from sitl.world import World
 
 log = logging.getLogger("sitl.standalone")
 
+HEARTBEAT = 0  # MAVLink message id
+
 DEFAULT_LINKS = ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14540")  # QGC / MAVProxy, MAVSDK apps
 MAX_LAG_S = 0.5  # behind real time by more than this: re-base instead of a catch-up burst
 
@@ -189,6 +191,12 @@ class Standalone:
             if not messages:
                 continue
             for msg in messages:
+                if msg.get_msgId() == HEARTBEAT and msg.get_srcSystem() not in link.stats.systems:
+                    link.stats.systems.add(msg.get_srcSystem())
+                    log.info(
+                        "%s: system %d (component %d) is talking to us", link.label, msg.get_srcSystem(),
+                        msg.get_srcComponent(),
+                    )
                 if msg.get_msgId() == SETUP_SIGNING:
                     self._setup_signing(link, msg)
                     continue

@@ -66,6 +66,7 @@ class LinkStats:
     sent: int = 0
     send_errors: int = 0
     clients: set[tuple[str, int]] = field(default_factory=set)
+    systems: set[int] = field(default_factory=set)  # MAVLink system ids heard on the link
 
 
 class DatagramLink:
