@@ -2,16 +2,22 @@
 
 `FlightRecorder(world, sinks)` attaches itself as an observer of the world. Every step it copies
 the state row, the kernel outputs, the held actuator commands and whatever sensor samples came
-due into preallocated numpy buffers (a few small array copies through views made once, nothing
-allocated: ≈ 1.2 µs alone, ≈ 2–3 µs inside a running simulation). A batch is sent with
-`rr.send_columns`, one chunk per entity (≈ 20 per vehicle), when the buffers hold `batch_s` of
-sim time (default 8 s: 2000 steps, ≈ 2–3 ms to send), when `latency_s` of wall time has passed
-since the last batch (so a live viewer stays current at real-time speed), on `flush()` and on
-`close()`. The buffers are reused: memory is bounded by `batch_s` (and `max_buffer_mb`) whatever
-the flight's length. The live sinks are the SDK's own asynchronous gRPC client and server, so a
-slow or absent viewer costs the step nothing but the batch encoding; a batch that fails is
-counted, logged once per power of ten, and dropped — the recorder never raises into the step.
-`python tools/bench_viz.py` measures the cost per step.
+due into preallocated numpy columns (byte copies through memoryviews bound once, nothing
+allocated: ≈ 1 µs alone, ≈ 2 µs inside a running simulation, sampled with py-spy). A batch
+goes out when the buffers hold `batch_s` of sim time (default 8 s: 2000 steps), when
+`latency_s` of wall time has passed since the last batch (so a live viewer stays current at
+real-time speed), on `flush()` and on `close()`: one chunk per entity (≈ 20 per vehicle), each
+built once (`rerun.chunk.Chunk.from_columns`) and handed to every stream in one `send_chunks`
+call (≈ 2.5 ms per batch). The buffers are reused: memory is bounded by `batch_s` (and
+`max_buffer_mb`) whatever the flight's length. The live sinks are the SDK's own asynchronous
+gRPC client and server, so a slow or absent viewer costs the step nothing but the batch
+encoding; a batch that fails is counted, logged once per power of ten, and dropped — the
+recorder never raises into the step. `python tools/bench_viz.py` measures the cost per step.
+
+Fidelity: truth is recorded at every step and each sensor sample when it comes; the only
+decimation of data is opt-in, `imu_hz` (the first IMU sample of each 1/imu_hz; None, the
+default: all). Rotor-disc colours (`visual_hz`) and the trail (`trail_*`) are display-rate
+drawings of data that is recorded in full elsewhere (rotor speeds, positions).
 
 What is logged (vehicle `v`, e.g. `vehicle_0`; angles in degrees, everything else SI):
 
@@ -153,7 +159,8 @@ class FlightRecorder:
     rerun's global recording. `name`: the entity name of the vehicle (N = 1) or the prefix of
     `name_i`; default `vehicle_{index + i}`, so the vehicles of several worlds sharing one
     recording (a fleet) sit side by side. `armed`: optional callable returning whether the vehicle
-    is armed (bool or (N,) bools), polled every step; transitions become events.
+    is armed (bool or (N,) bools), polled every step; transitions become events. `imu_hz`:
+    record IMU samples at most at this rate (None: every sample; truth is never decimated).
 
     Use as a context manager or call `close()`; `event(text)` adds to the text log.
     """
