@@ -6,10 +6,13 @@ a PX4-contract double run as its own process (so a test can SIGKILL or SIGSTOP "
     vehicle --udpout--> proxy.vehicle_port ==(drop/delay)==> client (udpin 127.0.0.1:client_port)
     client  --reply---> proxy's client-side socket ==(drop/delay)==> the vehicle's source address
 
-Every datagram, each direction, is dropped with probability `drop`; of those kept, a share
+Each direction drops exactly round(`drop` · 10) of every 10 consecutive datagrams, at seeded
+random places within the block; of those kept, a share
 `reorder` is held back for a random 5…`max_delay_s` (so later datagrams overtake it), the rest go
 at once. One `random.Random(seed)` per direction: the same seed drops the same datagrams of the
-same sequence. Counters say what was done, per direction.
+same sequence. `drop_first` also drops, per direction, the first datagram carrying each listed
+MAVLink message id (so a retry path is exercised whatever the dice say). Counters say what was
+done, per direction; `trace` lists every datagram taken (wall time, direction, id, kept/dropped).
 
     python tests/lossy_proxy.py px4 PORT [--climb-after-us T] [--system-id N]
 
@@ -31,6 +34,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+BLOCK = 10
+
 
 @dataclass
 class DirectionStats:
@@ -38,7 +43,17 @@ class DirectionStats:
     dropped: int = 0
     delayed: int = 0
     overtaken: int = 0  # datagrams that left before an earlier one still held back
+    dropped_ids: list[int] = field(default_factory=list)  # MAVLink message id of each dropped datagram
     sequence: list[int] = field(default_factory=list, repr=False)  # arrival numbers in the order sent
+
+
+def message_id(data: bytes) -> int:
+    """The message id of a datagram's first MAVLink frame (−1 if it does not start with one)."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[7] | data[8] << 8 | data[9] << 16
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[5]
+    return -1
 
 
 class LossyProxy:
@@ -52,6 +67,7 @@ class LossyProxy:
         reorder: float = 0.10,
         max_delay_s: float = 0.08,
         seed: int = 0,
+        drop_first: dict[str, set[int]] | None = None,
         host: str = "127.0.0.1",
     ) -> None:
         self.client = (host, client_port)
@@ -65,12 +81,15 @@ class LossyProxy:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.vehicle_port = int(self.vehicle_side.getsockname()[1])
         self.vehicle_address: tuple[str, int] | None = None  # learnt from the vehicle's first datagram
+        self.drop_first = {d: set(ids) for d, ids in (drop_first or {}).items()}  # first of each id: dropped
+        self.trace: list[tuple[float, str, int, str]] = []  # (wall, direction, msgid, "sent"|"dropped")
         self.rng = {"down": random.Random(f"{seed}-down"), "up": random.Random(f"{seed}-up")}
         self.stats = {"down": DirectionStats(), "up": DirectionStats()}  # down: vehicle → client
         self._held: list[tuple[float, int, str, bytes, int]] = []  # (due, tiebreak, direction, data, number)
         self._counter = itertools.count()
         self._numbers = {"down": itertools.count(), "up": itertools.count()}
         self._latest_sent = {"down": -1, "up": -1}
+        self._block_drops: dict[str, set[int]] = {"down": set(), "up": set()}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="lossy-proxy", daemon=True)
 
@@ -105,12 +124,27 @@ class LossyProxy:
             stats.overtaken += 1
         self._latest_sent[direction] = max(self._latest_sent[direction], number)
 
+    def _dice(self, direction: str, number: int) -> bool:
+        """Exactly round(drop · 10) of every 10 consecutive datagrams, at seeded random places
+        (a rate that holds over the few dozen datagrams a ground station sends, unlike coin flips)."""
+        k = number % BLOCK
+        if k == 0:
+            self._block_drops[direction] = set(self.rng[direction].sample(range(BLOCK), round(self.drop * BLOCK)))
+        return k in self._block_drops[direction]
+
     def _take(self, direction: str, data: bytes) -> None:
         rng, stats = self.rng[direction], self.stats[direction]
         number = next(self._numbers[direction])
-        if rng.random() < self.drop:
+        msgid = message_id(data)
+        targeted = msgid in self.drop_first.get(direction, set())
+        if targeted:
+            self.drop_first[direction].discard(msgid)
+        if self._dice(direction, number) or targeted:
             stats.dropped += 1
+            stats.dropped_ids.append(msgid)
+            self.trace.append((time.monotonic(), direction, msgid, "dropped"))
             return
+        self.trace.append((time.monotonic(), direction, msgid, "kept"))
         if rng.random() < self.reorder:
             stats.delayed += 1
             due = time.monotonic() + rng.uniform(0.005, self.max_delay_s)

@@ -54,6 +54,8 @@ class MissionService:
         self.retries = retries
         self.stored: dict[int, list[MissionItem]] = {M.MAV_MISSION_TYPE_FENCE: [], M.MAV_MISSION_TYPE_RALLY: []}
         self._upload: _Upload | None = None
+        # the upload just finished: (partner, mission_type, last seq, result), to ACK a repeated last item
+        self._finished: tuple[tuple[int, int], int, int, int] | None = None
         self.refusals: list[str] = []  # reasons to announce (STATUSTEXT), drained by the vehicle
 
     # ---- helpers ----------------------------------------------------------------------------
@@ -86,6 +88,7 @@ class MissionService:
             self.rejections.reject("mission too long", str(n))
             return [self._ack(ctx, M.MAV_MISSION_NO_SPACE, mission_type)]
         self._upload = None  # a new upload replaces an unfinished one
+        self._finished = None
         if n == 0:
             return [self._ack(ctx, self._store(mission_type, []), mission_type)]
         up = _Upload(ctx, mission_type, n, [], ctx.time_us)
@@ -96,6 +99,11 @@ class MissionService:
         up = self._upload
         mission_type = int(getattr(msg, "mission_type", 0))
         partner = None if up is None else (up.ctx.system, up.ctx.component)
+        done = self._finished
+        if up is None and done is not None and done[:3] == ((ctx.system, ctx.component), mission_type, int(msg.seq)):
+            # the client never got our final ACK (lost) and repeats the last item: ACK it again
+            # (as PX4 does), without storing the mission twice; else MAVSDK fails the upload
+            return [self._ack(ctx, done[3], mission_type)]
         if up is None or mission_type != up.mission_type or (ctx.system, ctx.component) != partner:
             self.rejections.reject("mission item outside an upload", f"seq {msg.seq}")
             return []
@@ -116,7 +124,9 @@ class MissionService:
         if len(up.items) < up.count:
             return [self._request(up, len(up.items))]
         self._upload = None
-        return [self._ack(ctx, self._store(mission_type, up.items), mission_type)]
+        result = self._store(mission_type, up.items)
+        self._finished = ((ctx.system, ctx.component), mission_type, up.count - 1, result)
+        return [self._ack(ctx, result, mission_type)]
 
     def _store(self, mission_type: int, items: list[MissionItem]) -> int:
         if mission_type == M.MAV_MISSION_TYPE_MISSION:
