@@ -1,0 +1,67 @@
+"""Recordings survive their viewers: `sitl run --rerun connect:… --rerun save:x.rrd` streaming to a
+live Rerun receiver that is SIGKILLed mid-run. The emulator keeps stepping (its per-second lines
+go on, sim time advances past the kill), Ctrl-C still ends it cleanly, and the file sink is
+complete: it reads back to the last second and `rerun rrd verify` passes.
+
+Already elsewhere: SIGINT of the emulator with a file sink (tests/test_viz.py::
+test_ctrl_c_ends_the_recording_cleanly, the demo; tests/test_survive_px4.py, the PX4 link with
+reconnects and stalls), a viewer that accepts and never reads (test_viz::
+test_a_viewer_that_stops_reading_never_blocks_steps_or_the_file).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from test_survive_px4 import Lines
+from test_viz import HAS_VERIFY, _free_port, _listening_addresses, verify
+
+from sitl.viz.readback import read_rrd
+
+
+@pytest.mark.skipif(not HAS_VERIFY, reason="needs the rerun CLI with `rrd verify`")
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads Linux /proc/net/tcp")
+def test_a_sigkilled_live_receiver_leaves_the_emulator_stepping_and_the_file_valid(tmp_path: Path) -> None:
+    port = _free_port()
+    receiver = subprocess.Popen(
+        ["rerun", "--port", str(port), "--bind", "127.0.0.1", "--save", str(tmp_path / "received.rrd")],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "RERUN_APP_ONLY": "true"},
+    )  # fmt: skip
+    path = tmp_path / "kept.rrd"
+    emulator = None
+    try:
+        deadline = time.monotonic() + 20
+        while "127.0.0.1" not in _listening_addresses(port):
+            assert time.monotonic() < deadline and receiver.poll() is None, "the rerun receiver did not start"
+            time.sleep(0.05)
+        emulator = subprocess.Popen(
+            [sys.executable, "-m", "sitl.cli", "run", "--demo", "--speed", "2", "--duration", "60",
+             "--rerun", f"connect:{port}", "--rerun", f"save:{path}"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+        )  # fmt: skip
+        out, err = Lines(emulator.stdout), Lines(emulator.stderr)
+        out.wait(lambda s: s.strip().startswith("3.00"), 60, "3 s of flight")
+        receiver.send_signal(signal.SIGKILL)  # the viewer dies mid-stream
+        assert receiver.wait(10) == -signal.SIGKILL
+        killed_wall = time.monotonic()
+        out.wait(lambda s: s.strip().startswith("9.00"), 30, "the flight to go on after the receiver died")
+        assert time.monotonic() - killed_wall < 10, "stepping slowed down by the dead receiver"
+        emulator.send_signal(signal.SIGINT)
+        assert emulator.wait(60) == 130
+        err.join()
+        assert "Traceback" not in err.text(), err.text()[-3000:]
+    finally:
+        for p in (receiver, emulator):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.wait(10)
+    t, _ = read_rrd(path).series("world/vehicle_0", "Transform3D:translation")
+    assert t[-1] >= 9_000_000, f"the file stops at {t[-1]} µs"
+    assert list(t[:3]) == [0, 4000, 8000] and len(t) == t[-1] // 4000 + 1, "every step, none missing"
+    verify(path)
