@@ -240,6 +240,22 @@ def test_events_arrive_with_their_text_level_and_time(tmp_path: Path) -> None:
     assert level_name(logging.CRITICAL) == "CRITICAL" and level_name("warning") == "WARN"
 
 
+def test_imu_decimation_is_opt_in_and_keeps_truth_at_every_step(tmp_path: Path) -> None:
+    world = tumbling_world()
+    recorder, truth, path = record(tmp_path, world, imu_hz=50.0)
+    fly_tumbling(world, 500)  # 2 s
+    recorder.close()
+    got = read_rrd(path)
+    t, _ = got.series("world/vehicle_0", "Transform3D:translation")
+    assert t.tolist() == truth.t  # truth: every step
+    imu_t, accel = got.series("plots/accel/vehicle_0/imu", "Scalars:scalars")
+    assert imu_t.tolist() == list(range(0, 2_000_001, 20_000))  # the first sample of each 20 ms
+    samples = {x[0]: x[1] for x in truth.imu}
+    np.testing.assert_array_equal(accel, np.array([samples[int(x)][0] for x in imu_t]))  # as measured
+    with pytest.raises(ValueError, match="imu_hz"):
+        FlightRecorder(world, [f"save:{tmp_path / 'bad.rrd'}"], imu_hz=0.0)
+
+
 def test_columns_are_what_the_archetypes_would_send() -> None:
     rng = np.random.default_rng(1)
     x, q = rng.normal(size=(5, 3)), rng.normal(size=(5, 4))

@@ -186,6 +186,8 @@ class FlightRecorder:
     ) -> None:
         from sitl.viz.sinks import Recording
 
+        if imu_hz is not None and not imu_hz > 0:  # before any sink is opened
+            raise ValueError(f"imu_hz must be > 0 (or None: every sample), got {imu_hz!r}")
         self.world = world
         self._owned: Recording | None = None
         if isinstance(sinks, Recording):
@@ -225,8 +227,6 @@ class FlightRecorder:
         self._speed_max = float(vehicle.rotor.speed_max)
         self._has_battery = vehicle.battery is not None
         self._visual_us = max(self.dt_us, round(1e6 / visual_hz))
-        if imu_hz is not None and not imu_hz > 0:
-            raise ValueError(f"imu_hz must be > 0 (or None: every sample), got {imu_hz!r}")
         # IMU decimation (opt-in): the first sample of each period of 1/imu_hz; 1 µs = all of them
         self._imu_period_us = 1 if imu_hz is None else max(1, round(1e6 / imu_hz))
         self._trail_point_us = max(self.dt_us, round(trail_point_s * 1e6))
