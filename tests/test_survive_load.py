@@ -1,0 +1,35 @@
+"""Load held, as a test: a 1,000-run sweep through `sitl sweep` stores every result (one row per
+seed, no error rows). Minutes of wall time, so behind the `slow` marker: `python3 -m pytest -m slow
+tests/test_survive_load.py` (the measured figure is in docs/reliability.md, from tools/load_sweep.py).
+
+A dead worker losing no finished result is tested in tests/test_sweep.py
+(test_process_worker_killed_mid_run_is_retried, test_dask_worker_killed_mid_sweep_loses_nothing,
+test_killed_sweep_keeps_every_fsynced_row).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+
+
+@pytest.fixture(autouse=True)
+def _only_when_asked(request: pytest.FixtureRequest) -> None:
+    """pyproject's addopts deselect `live` and `screenshot` but not `slow`: run these only with -m slow."""
+    if request.node.get_closest_marker("slow") and "slow" not in (request.config.option.markexpr or ""):
+        pytest.skip("slow: run with -m slow")
+
+
+@pytest.mark.slow
+def test_a_1000_run_sweep_stores_every_result(tmp_path: Path) -> None:
+    from load_sweep import run_sweep
+
+    r = run_sweep(tmp_path, 1000, workers=2, batch=False)
+    assert r["rows"] == 1000 and r["complete"], r["stdout"]
+    assert r["errors"] == 0
+    assert "1000 runs planned, 0 already in" in str(r["stdout"])
+    print(f"1000-run sweep: {r['wall_s']:.1f} s wall, {r['passed']} passed")
