@@ -72,7 +72,10 @@ def test_a_flight_from_sitl_run_renders(tmp_path: Path, viewer: HeadlessViewer) 
     """The real command line's recording, default layout: the whole viewer is not blank."""
     path = tmp_path / "flight.rrd"
     done = subprocess.run(
-        [sys.executable, "-m", "sitl.cli", "run", "--speed", "max", "--duration", "12", "--rerun", f"save:{path}"],
+        [
+            *(sys.executable, "-m", "sitl.cli", "run", "--demo", "--speed", "max", "--duration", "12"),
+            *("--rerun", f"save:{path}"),
+        ],
         capture_output=True,
         text=True,
         timeout=120,
