@@ -227,6 +227,8 @@ class CommandService:
 
     def _global_to_ned(self, c: Command, keep: np.ndarray) -> np.ndarray:
         """lat/lon/alt of a command (NaN = keep that coordinate of `keep`)."""
+        if any(math.isinf(v) for v in c.p[4:7]):  # NaN means "keep"; an infinite coordinate is garbage
+            raise ValueError(f"infinite coordinate {c.p[4:7]}")
         lat, lon, alt = finite(c.p[4]), finite(c.p[5]), finite(c.p[6])
         if lat is not None and not -90.0 <= lat <= 90.0:
             raise ValueError(f"latitude {lat}")
