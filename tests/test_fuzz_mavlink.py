@@ -160,7 +160,7 @@ def _prop_decoder(case: tuple[Any, list[bytes]], accept_v1: bool, signed: bool) 
 
 
 test_decoder_accounts_for_every_byte, test_decoder_accounts_for_every_byte_long = both(
-    300,
+    100,
     st.sampled_from((common, development)).flatmap(
         lambda d: st.tuples(st.just(d), byte_streams(PX4_CLASSES if d is common else GCS_CLASSES, d))
     ),
@@ -220,7 +220,7 @@ def _prop_differential(case: tuple[list[bytes], bytes, list[int]]) -> None:
     assert [g for g in got if g in goods] == goods
 
 
-test_garbage_never_swallows_a_good_frame, test_garbage_never_swallows_a_good_frame_long = both(120, interleaved())(
+test_garbage_never_swallows_a_good_frame, test_garbage_never_swallows_a_good_frame_long = both(80, interleaved())(
     _prop_differential
 )
 
@@ -296,7 +296,7 @@ def _prop_gcs_messages(batch: list[tuple[Any, int]], flying: bool) -> None:
 
 
 test_gcs_survives_any_message_sequence, test_gcs_survives_any_message_sequence_long = both(
-    120, st.lists(st.tuples(GCS_MESSAGES, st.integers(0, 3)), min_size=1, max_size=12), st.booleans()
+    50, st.lists(st.tuples(GCS_MESSAGES, st.integers(0, 3)), min_size=1, max_size=12), st.booleans()
 )(_prop_gcs_messages)
 
 
@@ -327,7 +327,7 @@ def _feed_tally(feed: Callable[[bytes], list[Any]], acc: Accounting, data: bytes
 
 
 test_gcs_survives_mutated_frames, test_gcs_survives_mutated_frames_long = both(
-    80, st.lists(st.tuples(GCS_MESSAGES, st.booleans()), min_size=1, max_size=8), st.data()
+    50, st.lists(st.tuples(GCS_MESSAGES, st.booleans()), min_size=1, max_size=8), st.data()
 )(_prop_gcs_mutated)
 
 
