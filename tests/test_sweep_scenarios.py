@@ -14,7 +14,7 @@ import pytest
 
 from sitl.scenario import Scenario
 from sitl.scenario import sweep as S
-from sitl.scenario.batch import BatchUnsupportedError, check_batchable, run_batch
+from sitl.scenario.batch import BatchUnsupportedError, check_batchable, run_batch, stack_detects_motor_failures
 
 # exact: arithmetic only (no acos/atan2/hypot between the state and the number) — bit-identical
 EXACT_METRICS = ("max_tilt_deg", "max_altitude_m", "min_agl_m", "final_altitude_m", "max_speed_mps",
@@ -75,8 +75,15 @@ def _same(per_run: list, batch: list) -> None:
         assert a.sim_time_s == b.sim_time_s
 
 
+def _batchable(data: dict[str, Any]) -> dict[str, Any]:
+    """Without motor faults when the stack detects motor failures (per vehicle: not batched)."""
+    if not stack_detects_motor_failures():
+        return data
+    return {**data, "events": [e for e in data["events"] if e.get("fault") not in ("motor", "actuator")]}
+
+
 def test_batch_equals_per_run_for_the_same_seeds() -> None:
-    sc = Scenario(SHORT)
+    sc = Scenario(_batchable(SHORT))
     seeds = [0, 1, 2, 3, 4, 5]
     batch = run_batch(sc, seeds, {"wind.speed": 3.0})
     per_run = [S.run_one(sc, s, {"wind.speed": 3.0}) for s in seeds]
@@ -103,21 +110,25 @@ def test_batch_row_leaving_the_subset_is_rerun_per_run() -> None:
 
 
 def test_batch_refuses_what_it_does_not_vectorize() -> None:
-    when = Scenario({**SHORT, "events": [*SHORT["events"], {"when": "altitude > 2.5", "command": "hold"}]})
-    with pytest.raises(BatchUnsupportedError, match=r"events\.8 \(command 'hold'\): a condition"):
+    base = _batchable(SHORT)
+    when = Scenario({**base, "events": [*base["events"], {"when": "altitude > 2.5", "command": "hold"}]})
+    with pytest.raises(BatchUnsupportedError, match=r"events\.\d+ \(command 'hold'\): a condition"):
         check_batchable(when)
-    rtl = Scenario({**SHORT, "events": [*SHORT["events"], {"at": 6.0, "command": "rtl"}]})
-    with pytest.raises(BatchUnsupportedError, match=r"events\.8 \(command 'rtl'\) is not vectorized"):
+    rtl = Scenario({**base, "events": [*base["events"], {"at": 6.0, "command": "rtl"}]})
+    with pytest.raises(BatchUnsupportedError, match=r"events\.\d+ \(command 'rtl'\) is not vectorized"):
         run_batch(rtl, [0], {})
-    expect = Scenario({**SHORT, "checks": [{"kind": "expect", "condition": "speed < 9"}]})
+    expect = Scenario({**base, "checks": [{"kind": "expect", "condition": "speed < 9"}]})
     with pytest.raises(BatchUnsupportedError, match=r"checks\.0 \('expect'\)"):
         check_batchable(expect)
+    if stack_detects_motor_failures():
+        with pytest.raises(BatchUnsupportedError, match=r"events\.3 \(fault 'motor'\): .*motor-failure detection"):
+            check_batchable(Scenario(SHORT))
     with pytest.raises(BatchUnsupportedError, match="estimator 'filter'"):
         check_batchable(Scenario({**SHORT, "estimator": "filter"}))
 
 
 def test_process_pool_sweep_equals_inline_and_batch(tmp_path: Path) -> None:
-    sc = Scenario({**SHORT, "duration": 4.0, "checks": SHORT["checks"][:3]})
+    sc = Scenario(_batchable({**SHORT, "duration": 4.0, "checks": SHORT["checks"][:3]}))
     points = S.grid([("wind.speed", [0.0, 4.0])])
     S.sweep(sc, [0, 1], points, tmp_path / "inline.csv", progress=False)
     S.sweep(sc, [0, 1], points, tmp_path / "proc.csv", executor=S.ProcessExecutor(2), progress=False)

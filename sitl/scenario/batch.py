@@ -58,6 +58,17 @@ class BatchUnsupportedError(ValueError):
     """The scenario uses something the batch path does not vectorize (named in the message)."""
 
 
+def stack_detects_motor_failures() -> bool:
+    """Whether the built-in stack takes ESC telemetry (`FlightStack.update(..., motor_speeds)`) to
+    detect a failed motor and re-allocate: that logic is per vehicle and not in `BatchStack`, so
+    motor and actuator faults then go to the per-run path."""
+    import inspect
+
+    from sitl.control.stack import FlightStack
+
+    return "motor_speeds" in inspect.signature(FlightStack.update).parameters
+
+
 def check_batchable(scenario: Any) -> None:
     """Raise `BatchUnsupportedError` naming the first event or check the batch path cannot run."""
     spec = scenario.spec
@@ -74,6 +85,8 @@ def check_batchable(scenario: Any) -> None:
             raise BatchUnsupportedError(f"{where}: a condition (when) is evaluated per run")
         if e.until is not None:
             raise BatchUnsupportedError(f"{where}: a clearing condition (until) is evaluated per run")
+        if e.action == "fault" and e.name in ("motor", "actuator") and stack_detects_motor_failures():
+            raise BatchUnsupportedError(f"{where}: the built-in stack's motor-failure detection runs per vehicle")
     for c in spec.checks:
         if c.kind not in SUPPORTED_CHECKS:
             raise BatchUnsupportedError(f"checks.{c.index} ({c.kind!r}) is not vectorized")
