@@ -11,6 +11,7 @@ test_a_viewer_that_stops_reading_never_blocks_steps_or_the_file).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -32,6 +33,7 @@ def test_a_sigkilled_live_receiver_leaves_the_emulator_stepping_and_the_file_val
     receiver = subprocess.Popen(
         ["rerun", "--port", str(port), "--bind", "127.0.0.1", "--save", str(tmp_path / "received.rrd")],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "RERUN_APP_ONLY": "true"},
+        start_new_session=True,  # `rerun` is a launcher: the viewer is its child, killed with the group
     )  # fmt: skip
     path = tmp_path / "kept.rrd"
     emulator = None
@@ -48,7 +50,7 @@ def test_a_sigkilled_live_receiver_leaves_the_emulator_stepping_and_the_file_val
         )  # fmt: skip
         out, err = Lines(emulator.stdout), Lines(emulator.stderr)
         out.wait(lambda s: s.strip().startswith("3.00"), 60, "3 s of flight")
-        receiver.send_signal(signal.SIGKILL)  # the viewer dies mid-stream
+        os.killpg(receiver.pid, signal.SIGKILL)  # the viewer dies mid-stream (launcher and binary)
         assert receiver.wait(10) == -signal.SIGKILL
         killed_wall = time.monotonic()
         out.wait(lambda s: s.strip().startswith("9.00"), 30, "the flight to go on after the receiver died")
@@ -59,10 +61,12 @@ def test_a_sigkilled_live_receiver_leaves_the_emulator_stepping_and_the_file_val
         err_text = err.text()
         assert "Traceback" not in err_text, err_text[-3000:]
     finally:
-        for p in (receiver, emulator):
-            if p is not None and p.poll() is None:
-                p.kill()
-                p.wait(10)
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(receiver.pid, signal.SIGKILL)
+        receiver.wait(10)
+        if emulator is not None and emulator.poll() is None:
+            emulator.kill()
+            emulator.wait(10)
     t, _ = read_rrd(path).series("world/vehicle_0", "Transform3D:translation")
     # recorded well past the kill (3 s). Not ≥ 9 s: under heavy machine load the file once ended at
     # 8.03 s although 9.00 had been printed (the last ~1 s at Ctrl-C) — open, reported to viz
