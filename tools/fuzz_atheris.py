@@ -21,7 +21,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 def main() -> None:
     import atheris
 
-    with atheris.instrument_imports():
+    import sitl.control
+    import sitl.world  # the compiled core first, uninstrumented (numba cannot type instrumented code)
+
+    _ = sitl.control, sitl.world
+    with atheris.instrument_imports(include=["sitl", "pymavlink", "tools"]):
         from pymavlink.dialects.v20 import common, development
 
         from sitl.link.mavlink import Decoder
