@@ -234,7 +234,9 @@ class Standalone:
                     float(sim.outputs.battery_current[0]),
                     float(sim.state.state_of_charge[0]) if world.vehicle.battery is not None else math.nan,
                 )
-                actuators = pilot.stack.update(world.time_us, pilot.estimate, battery)
+                actuators = pilot.stack.update(
+                    world.time_us, pilot.estimate, battery, motor_speeds=world.state.rotor_speed[0]
+                )
                 world.step(actuators=actuators)
                 pilot.estimate = pilot.estimator.update(world)
                 events = pilot.stack.drain_events()

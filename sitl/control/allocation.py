@@ -5,6 +5,11 @@ leave its range (ControlAllocationSequentialDesaturation without airmode): roll 
 first — scaled down only when their spread alone exceeds a rotor's range — then the collective
 is moved as little as possible to fit them, and yaw gets what room is left. The result is
 always within [t_min, t_max] per rotor and finite for finite input.
+
+A rotor whose B⁺ row gives it no share of the collective (−B⁺[r, F_z] < UNUSED_SHARE: a row of
+zeros, written by `sitl.control.failure.reallocate` for a failed motor, as PX4's ControlAllocator
+does when CA_FAILURE_MODE removes a motor from the effectiveness matrix) is left out of the
+desaturation and gets thrust 0 (below t_min: the cascade then commands it 0).
 """
 
 from __future__ import annotations
@@ -19,6 +24,7 @@ SAT_ROLL_PITCH = 1  # roll/pitch torque scaled down
 SAT_YAW = 2  # yaw torque scaled down
 SAT_THRUST_UP = 4  # collective raised above the demand to fit roll/pitch (demand below minimum)
 SAT_THRUST_DOWN = 8  # collective lowered below the demand (demand above maximum)
+UNUSED_SHARE = 1e-6  # N per N of collective: a rotor with less is not allocated (removed)
 
 
 @njit
@@ -40,8 +46,8 @@ def allocate(
     width = math.inf
     for r in range(n):
         c = -alloc[r, 2]
-        if c < 1e-9:
-            c = 1e-9
+        if c < UNUSED_SHARE:
+            continue
         a = (alloc[r, 3] * mx + alloc[r, 4] * my) / c
         amin = min(amin, a)
         amax = max(amax, a)
@@ -53,7 +59,9 @@ def allocate(
         flags |= SAT_ROLL_PITCH
     low, high = -math.inf, math.inf
     for r in range(n):
-        c = max(-alloc[r, 2], 1e-9)
+        c = -alloc[r, 2]
+        if c < UNUSED_SHARE:
+            continue
         a = s_rp * (alloc[r, 3] * mx + alloc[r, 4] * my) / c
         low = max(low, t_min / c - a)
         high = min(high, t_max / c - a)
@@ -68,7 +76,9 @@ def allocate(
         flags |= SAT_THRUST_DOWN
     s_y = 1.0
     for r in range(n):
-        c = max(-alloc[r, 2], 1e-9)
+        c = -alloc[r, 2]
+        if c < UNUSED_SHARE:
+            continue
         v = collective + s_rp * (alloc[r, 3] * mx + alloc[r, 4] * my) / c
         y = alloc[r, 5] * mz / c
         if y > 1e-12:
@@ -82,7 +92,10 @@ def allocate(
     if s_y < 1.0:
         flags |= SAT_YAW
     for r in range(n):
-        c = max(-alloc[r, 2], 1e-9)
+        c = -alloc[r, 2]
+        if c < UNUSED_SHARE:
+            out[r] = 0.0
+            continue
         t = c * collective + s_rp * (alloc[r, 3] * mx + alloc[r, 4] * my) + s_y * alloc[r, 5] * mz
         if not math.isfinite(t):
             t = t_min

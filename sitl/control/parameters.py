@@ -114,6 +114,16 @@ SPECS: tuple[Spec, ...] = (
     Spec("BAT_LOW_THR", 0.15, 0.12, 0.5, "", "low battery warning (state of charge)"),
     Spec("BAT_CRIT_THR", 0.07, 0.05, 0.25, "", "critical battery: RTL"),
     Spec("BAT_EMERGEN_THR", 0.05, 0.03, 0.1, "", "emergency battery: land"),
+    # motor failure (PX4 FailureDetector + ControlAllocator; sitl.control.failure). Appended at the
+    # end so that every earlier parameter keeps its index.
+    Spec("FD_ACT_EN", 1.0, 0.0, 1.0, "", "1: detect motor failures from ESC telemetry (rotor speed)", kind="int32"),
+    Spec("FD_ACT_MOT_THR", 0.2, 0.0, 1.0, "", "motor failure check only above this actuator command"),
+    Spec("FD_ACT_MOT_TOUT", 100.0, 10.0, 10000.0, "ms", "under-speed this long flags the motor failed",
+         kind="int32"),
+    Spec("FD_ACT_MOT_SPD", 0.5, 0.05, 0.95, "", "under-speed: measured below this fraction of the speed the "
+         "command asks for, lagged by the rotor time constant (own; PX4 compares current, FD_ACT_MOT_C2T)"),
+    Spec("CA_FAILURE_MODE", 1.0, 0.0, 1.0, "", "0: ignore motor failures, 1: remove the failed motor from the "
+         "allocation and re-invert (PX4's default is 0)", kind="int32"),
 )
 
 

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from sitl.control import cascade as C
+from sitl.control import failure as F
 from sitl.control import mission as M
 from sitl.control.interface import (
     ACCEPTED,
@@ -74,6 +75,8 @@ class FlightStack:
         row, rotors = C.vehicle_row(vehicle)
         self._vehicle_row = row[None, :].copy()
         self._rotors = rotors[None, :, :].copy()
+        self._base_rotors = self._rotors.copy()
+        self._base_force_max = float(row[C.V_FORCE_MAX])
         self._mass = vehicle.mass
         self._hover_u = float(np.mean(vehicle.hover_commands()))
         self._gains = np.zeros((1, C.G_SIZE))
@@ -134,6 +137,12 @@ class FlightStack:
         self._gcs_at: int | None = None
         self._gcs_lost = False
         self._battery_level = 0
+        # motor failure (ESC telemetry → detector → re-allocation; sitl.control.failure)
+        self._detector = F.MotorFailureDetector(vehicle)
+        self._failed: list[int] = []
+        self._reallocation: F.Reallocation | None = None
+        self._channels = [r.channel for r in vehicle.mixer.rotors]
+        self._sent = np.zeros(vehicle.channel_count)  # the commands last returned
         self.cost_us = 0.0  # not measured here: no wall clock in the stack
 
     # --- parameters --------------------------------------------------------------------------
@@ -179,6 +188,16 @@ class FlightStack:
     @property
     def mission_state(self) -> MissionState:
         return self._mission_state
+
+    @property
+    def failed_motors(self) -> tuple[int, ...]:
+        """Rotors (mixer order, PX4 motor = channel + 1) the failure detector flagged this flight."""
+        return tuple(self._failed)
+
+    @property
+    def reallocation(self) -> F.Reallocation | None:
+        """The allocation in use after a motor failure (None: the vehicle's own B⁺)."""
+        return self._reallocation
 
     @property
     def diagnostics(self) -> np.ndarray:
@@ -231,6 +250,7 @@ class FlightStack:
         self._landing = False
         self._state[:] = 0.0
         self._battery_level = 0
+        self._restore_allocation()
         if self._estimate is not None:
             self._yaw = self._current_yaw()
             if self._mode in (Mode.POSITION, Mode.HOLD):
@@ -421,11 +441,27 @@ class FlightStack:
         return events
 
     # --- the step ----------------------------------------------------------------------------
-    def update(self, time_us: int, estimate: Estimate, battery: Battery) -> np.ndarray:
-        """Actuator commands (channel order of the mixer, [0, 1]) for this step."""
+    def update(
+        self, time_us: int, estimate: Estimate, battery: Battery, motor_speeds: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Actuator commands (channel order of the mixer, [0, 1]) for this step.
+
+        `motor_speeds`: the ESC telemetry, rotor speeds (rad/s, mixer rotor order) measured now,
+        after the world ran the commands of the last step; given, it feeds the motor failure
+        detector (FD_ACT_*) and a flagged motor is removed from the allocation (CA_FAILURE_MODE);
+        None: no detection."""
+        out = self._update(time_us, estimate, battery, motor_speeds)
+        self._sent[:] = out
+        return out
+
+    def _update(
+        self, time_us: int, estimate: Estimate, battery: Battery, motor_speeds: np.ndarray | None
+    ) -> np.ndarray:
         dt = 0.004 if self._last_update is None else (time_us - self._last_update) * 1e-6
         dt = min(max(dt, 1e-4), 0.05)
         self._last_update = self._now = int(time_us)
+        if motor_speeds is not None:
+            self._check_motors(dt, motor_speeds)
         self._estimate, self._battery = estimate, battery
         e = self._est[0]
         e[0:3] = estimate.position
@@ -450,11 +486,65 @@ class FlightStack:
         self._write_setpoint(flags)
         C.cascade(self._est, self._sp, self._gains, self._vehicle_row, self._rotors, self._state, dt, self._out,
                   self._diag)
+        if self._reallocation is not None:
+            for r in self._reallocation.removed:
+                self._out[0, self._channels[r]] = 0.0
         self._update_landed_state(wants_air)
         self._auto_disarm()
         if not self._armed:
             return self._zeros.copy()
         return self._out[0].copy()
+
+    # --- internals: motor failure -----------------------------------------------------------
+    def _check_motors(self, dt: float, motor_speeds: np.ndarray) -> None:
+        """PX4 FailureDetector (motor status from ESC telemetry), while armed; see
+        `sitl.control.failure.MotorFailureDetector`."""
+        p = self.p
+        speeds = np.asarray(motor_speeds, dtype=float).reshape(-1)
+        if speeds.shape[0] != self.vehicle.rotor_count:
+            return
+        if not self._armed or p["FD_ACT_EN"] < 1:
+            self._detector.sync(speeds)
+            return
+        new = self._detector.update(
+            self._now, dt, self._sent, speeds, throttle_min=p["FD_ACT_MOT_THR"], speed_ratio=p["FD_ACT_MOT_SPD"],
+            timeout_s=p["FD_ACT_MOT_TOUT"] * 1e-3,
+        )
+        for rotor in new:
+            self._motor_failed(rotor)
+
+    def _motor_failed(self, rotor: int) -> None:
+        """PX4 ControlAllocator::check_for_motor_failures with CA_FAILURE_MODE = 1: the first
+        failed motor is removed from the effectiveness matrix and B⁺ recomputed (`failure.reallocate`);
+        later failures are reported, not handled (PX4 handles only the first)."""
+        self._failed.append(rotor)
+        motor = self._channels[rotor] + 1
+        if self.p["CA_FAILURE_MODE"] < 1:
+            self._emit("text", f"Motor {motor} failure detected", Severity.CRITICAL)
+            return
+        if self._reallocation is not None:
+            self._emit("text", f"Motor {motor} failure detected: not handled", Severity.CRITICAL)
+            return
+        r = F.reallocate(self.vehicle, [rotor])
+        self._reallocation = r
+        self._rotors[0, :, C.R_ALLOC : C.R_ALLOC + 6] = r.allocation
+        self._vehicle_row[0, C.V_FORCE_MAX] = min(self._base_force_max, r.max_collective)
+        if not r.controllable:
+            left = self.vehicle.rotor_count - 1
+            self._emit("text", f"Motor {motor} failure: {left} rotors cannot hold attitude", Severity.CRITICAL)
+            return
+        self._emit("text", f"Motor {motor} failure detected, reallocating", Severity.CRITICAL)
+        motors = ",".join(str(self._channels[i] + 1) for i in r.used)
+        self._emit("text", f"Allocation on motors {motors}" + ("" if r.yaw else ", yaw uncontrolled"),
+                   Severity.WARNING if r.yaw else Severity.CRITICAL)
+
+    def _restore_allocation(self) -> None:
+        """A new flight (arming): the vehicle's own B⁺ and a fresh detector."""
+        self._rotors[:] = self._base_rotors
+        self._vehicle_row[0, C.V_FORCE_MAX] = self._base_force_max
+        self._reallocation = None
+        self._failed = []
+        self._detector.reset()
 
     # --- internals: land detector, failsafes -------------------------------------------------
     def _detect_landing(self, e: Estimate, finite: bool) -> None:
@@ -690,6 +780,10 @@ class FlightStack:
         s[6:9] = self._acc
         s[C.S_YAW] = self._yaw
         s[C.S_YAW_RATE] = self._yaw_rate
+        if self._reallocation is not None and not self._reallocation.yaw:
+            # yaw is not allocated any more (it spins): no heading to chase, no yaw error to wrap
+            s[C.S_YAW] = NAN
+            s[C.S_YAW_RATE] = 0.0
         s[C.S_SPEED_XY] = self._speed_xy
         s[C.S_SPEED_UP] = self.p["MPC_TKO_SPEED"] if self._mode == Mode.TAKEOFF else self.p["MPC_Z_VEL_MAX_UP"]
         s[C.S_SPEED_DOWN] = self.p["MPC_Z_VEL_MAX_DN"]

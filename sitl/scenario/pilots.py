@@ -114,7 +114,7 @@ class BuiltinPilot:
     def step(self, run: Any) -> None:
         world = run.world
         t = world.time_us
-        actuators = self.stack.update(t, self.estimate, run.battery())
+        actuators = self.stack.update(t, self.estimate, run.battery(), motor_speeds=world.state.rotor_speed[0])
         world.step(actuators=actuators)
         self.estimate = self.estimator.update(world)
         for event in self.stack.drain_events():
