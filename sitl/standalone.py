@@ -119,6 +119,8 @@ class Standalone:
         if not 1 <= first <= 255 - len(vehicles) or first + len(vehicles) - 1 > 254:
             raise ValueError(f"system ids {first}…{first + len(vehicles) - 1} must lie in 1…254")
         self.environment = environment or EnvironmentConfig()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
         self.links: list[DatagramLink] = []
         try:
             for i, spec in enumerate(self.config.links):
@@ -146,8 +148,6 @@ class Standalone:
         self._tick_every = max(1, round(1e6 / self.config.telemetry_hz / self.dt_us))
         self._steps = 0
         self._packers = self._make_packers()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self._lock = threading.RLock()  # step() vs. inspection from another thread
         self.observers: list[Callable[[Standalone], None]] = []
         self.lagged = 0  # times the loop fell behind real time and re-based

@@ -217,7 +217,13 @@ def _prop_differential(case: tuple[list[bytes], bytes, list[int]]) -> None:
     extra = [g for g in got if g not in goods]
     for g in extra:
         assert not decodes_nothing(g)
-    assert [g for g in got if g in goods] == goods
+    # the good frames are a subsequence of what came out (garbage may hold an exact copy of one:
+    # a duplicated frame is a frame)
+    matched = 0
+    for g in got:
+        if matched < len(goods) and g == goods[matched]:
+            matched += 1
+    assert matched == len(goods), f"{len(goods) - matched} good frame(s) swallowed"
 
 
 test_garbage_never_swallows_a_good_frame, test_garbage_never_swallows_a_good_frame_long = both(80, interleaved())(

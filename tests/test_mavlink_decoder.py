@@ -46,7 +46,7 @@ def test_a_corrupted_length_byte_does_not_swallow_the_next_frame() -> None:
     got = decoder.feed(bytes(bad) + controls(2) + controls(3))
     got += decoder.feed(b"\x00" * 300)  # more bytes arrive later
     assert times(got) == [2, 3]
-    assert decoder.rejected["bad CRC"] >= 1
+    assert decoder.rejected["impossible length"] == 1  # 250 > the 81-byte HIL_ACTUATOR_CONTROLS payload
 
 
 def test_bad_crc_unknown_id_and_truncated_frames_are_counted() -> None:

@@ -178,3 +178,28 @@ def test_gcs_link_loss_triggers_rtl_and_lands_home() -> None:
         assert any("link" in t.lower() for t in texts), texts
         assert np.linalg.norm(vehicle.pilots[0].world.state.position[0, :2]) < 1.0
         conn.close()
+
+
+def test_a_bad_second_link_is_reported_and_the_first_closed() -> None:
+    port = free_udp_port()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", port))
+        config = StandaloneConfig(links=(f"udpin:127.0.0.1:{free_udp_port()}", f"udpin:127.0.0.1:{port}"))
+        with pytest.raises(LinkSpecError, match="cannot open"):
+            Standalone(("iris",), config=config)
+
+
+def test_a_frame_cut_at_a_datagram_end_is_dropped_not_joined_to_the_next() -> None:
+    port = free_udp_port()
+    config = StandaloneConfig(links=(f"udpin:127.0.0.1:{port}",), speed=None)
+    with Standalone(("iris",), config=config) as vehicle:
+        mav = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        mav.WIRE_PROTOCOL_VERSION = "2.0"
+        frame = bytes(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(mav))
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(frame[:7], ("127.0.0.1", port))  # the head of a frame, then a whole one
+            s.sendto(frame, ("127.0.0.1", port))
+            time.sleep(0.1)
+        messages = vehicle.links[0].poll()
+        assert [m.get_type() for m in messages] == ["HEARTBEAT"]
+        assert vehicle.links[0].rejections.counts["truncated frame at datagram end"] == 7

@@ -129,6 +129,8 @@ class DatagramLink:
             if self.spec.mode == "udpin":
                 self._heard(address)
             out.extend(self.decoder.feed(data))
+            if self.decoder.buffered:
+                self.decoder.discard("truncated frame at datagram end")
         self.stats.received += len(out)
         return out
 

@@ -11,6 +11,7 @@ is counted by reason.
 
 from __future__ import annotations
 
+import functools
 from collections import Counter
 from collections.abc import Callable
 from types import ModuleType
@@ -38,6 +39,7 @@ class Decoder:
         # pymavlink.dialects.v20.development, where pymavlink 2.4.50 keeps the Standard Modes messages
         self._dialect = dialect or mavlink
         self._mav = self._dialect.MAVLink(None)
+        self._max_payload = _max_payloads(self._dialect)
         self._mav.robust_parsing = True
         self._buffer = bytearray()
         self.accept_v1 = accept_v1
@@ -77,6 +79,13 @@ class Decoder:
                     break
                 length = 8 + buf[i + 1]
                 msg_id = buf[i + 5]
+            limit = self._max_payload.get(msg_id)
+            if limit is None or not 0 < buf[i + 1] <= limit:
+                # not a header this dialect can have (unknown id, or more payload than the message
+                # has): drop the start byte now rather than wait for, or scan past, bytes it announces
+                self.rejections.reject("unknown message id" if limit is None else "impossible length", count=1)
+                i += 1
+                continue
             if n - i < length:
                 # Incomplete — or a bogus header announcing bytes that never come (a lone start
                 # byte, a corrupted length). If a whole frame that verifies follows, this was garbage.
@@ -110,6 +119,18 @@ class Decoder:
         del buf[:i]
         return out
 
+    @property
+    def buffered(self) -> int:
+        """Bytes held back waiting for the rest of a frame."""
+        return len(self._buffer)
+
+    def discard(self, reason: str) -> None:
+        """Drop (and count) what is held back: on datagram links a frame never spans two datagrams,
+        so a tail left at a datagram's end is garbage, not the start of the next one's frame."""
+        if self._buffer:
+            self.rejections.reject(reason, count=len(self._buffer))
+            self._buffer.clear()
+
     def _frame_at(self, buf: bytearray, i: int) -> int | None:
         """Length of a complete frame at i that pymavlink verifies, else None."""
         n = len(buf)
@@ -121,7 +142,8 @@ class Decoder:
             msg_id = buf[i + 5]
         else:
             return None
-        if n - i < length or msg_id not in self._dialect.mavlink_map:
+        limit = self._max_payload.get(msg_id)
+        if n - i < length or limit is None or not 0 < buf[i + 1] <= limit:
             return None
         try:
             self._mav.decode(bytearray(buf[i : i + length]))
@@ -136,6 +158,12 @@ class Decoder:
                 return j
             j = _next_magic(buf, j + 1)
         return None
+
+
+@functools.cache
+def _max_payloads(dialect: ModuleType) -> dict[int, int]:
+    """Message id → its full payload size (extensions included): no real frame carries more."""
+    return {msg_id: cls.unpacker.size for msg_id, cls in dialect.mavlink_map.items()}
 
 
 def _next_magic(buf: bytearray, start: int) -> int:
