@@ -3,7 +3,8 @@
     python3 tools/bench_sweep.py [--duration 10] [--runs 8] [--workers 2] [--batch 16,64,256]
 
 One scenario (an iris taking off to 5 m in a 4 m/s wind with light turbulence and a gust, a
-motor at 85 % for 2 s, checks on altitude, tilt and AGL), flown
+barometer 3× noisier for 2 s, checks on altitude, tilt and AGL; no motor fault: the stack's
+motor-failure detector is not vectorised yet, so a motor fault sends the batch path per run), flown
 - per run, in this process (`Scenario.run`, the FlightStack and one World per seed);
 - per run, in `--workers` local processes (`ProcessExecutor`, spawn; includes the pool start);
 - as batches of N seeds in this process (`run_batch`: one World(count=N), one cascade call per
@@ -40,7 +41,8 @@ def scenario(duration: float) -> Any:
             {"at": 0.1, "command": "arm"},
             {"at": 0.2, "command": "takeoff", "altitude": 5.0},
             {"at": duration * 0.4, "environment": "gust", "velocity": [0.0, 3.0, 0.0], "length_s": 2.0},
-            {"at": duration * 0.6, "fault": "motor", "rotor": 0, "efficiency": 0.85, "duration": 2.0},
+            {"at": duration * 0.6, "fault": "sensor", "sensor": "baro", "mode": "noise", "factor": 3.0,
+             "duration": 2.0},
         ],
         checks=[
             {"kind": "altitude", "target": 5.0, "tolerance": 0.5, "from": duration * 0.3},
