@@ -276,5 +276,7 @@ def test_mavsdk_over_10_percent_loss_and_reordering_downloads_params_uploads_and
             st = proxy.stats[direction]
             total = st.forwarded + st.dropped
             assert total > 30, (direction, st)
-            assert 0.09 <= st.dropped / total <= 0.16, (direction, st.dropped, total)  # 10 % + drop_first
+            # one drop in every block of 10 (at a seeded place, so a partial last block may hold none
+            # yet) plus the targeted first mission item/request
+            assert total // 10 <= st.dropped <= total // 10 + 2, (direction, st.dropped, total)
             assert st.overtaken > 0, f"{direction}: nothing was reordered"

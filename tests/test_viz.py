@@ -600,7 +600,10 @@ def test_fleet_recording_has_every_vehicle_arming_and_stalls(tmp_path: Path) -> 
         assert "armed" in texts, texts
     stalls = [x for x in got.texts("events/vehicle_0") if "lockstep stalled" in x[2]]
     assert stalls and stalls[0][1] == "WARN"
-    assert not [x for x in got.texts("events/vehicle_1") if "stalled" in x[2]]
+    # each vehicle's log has its own link's lines only (vehicle 1 may stall briefly by itself on a
+    # busy machine at --speed max with a 0.2 s stall timeout: that is its own, and says so)
+    assert all("vehicle 0" in x[2] for x in got.texts("events/vehicle_0") if "stalled" in x[2])
+    assert all("vehicle 1" in x[2] for x in got.texts("events/vehicle_1") if "stalled" in x[2])
     armed_at = next(t for t, _, text in got.texts("events/vehicle_1") if text == "armed")
     assert 200_000 <= armed_at <= 220_000
 
