@@ -152,6 +152,11 @@ class _Status:
             )
 
 
+def _armed_of(stack):
+    """The recorder polls arming through this (one closure per vehicle)."""
+    return lambda: stack.armed
+
+
 def _standalone_recording(args: argparse.Namespace, standalone, open_recording) -> tuple:
     """One recording, a recorder per vehicle: setpoints from each stack, its events and arming."""
     names = ", ".join(sorted({p.world.vehicle.name for p in standalone.pilots}))
@@ -165,7 +170,7 @@ def _standalone_recording(args: argparse.Namespace, standalone, open_recording) 
         several = len(standalone.pilots) > 1
         for i, p in enumerate(standalone.pilots):
             recorder = FlightRecorder(
-                p.world, recording, index=i, armed=lambda s=p.stack: s.armed, legend_with_vehicle=several
+                p.world, recording, index=i, armed=_armed_of(p.stack), legend_with_vehicle=several
             )
             recorder.capture_logs("sitl", prefix=f"system {p.system_id}")
             recorders.append(recorder)

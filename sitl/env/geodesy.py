@@ -17,6 +17,7 @@ from functools import lru_cache
 
 import numpy as np
 import pyproj
+from numpy.typing import ArrayLike
 
 
 @lru_cache(maxsize=1)
@@ -56,7 +57,7 @@ class Home:
         object.__setattr__(self, "_ned_from_ecef", rotation)
 
 
-def ned_to_geodetic(ned: np.ndarray, home: Home) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def ned_to_geodetic(ned: ArrayLike, home: Home) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(latitude °, longitude °, altitude m MSL) of NED points (…, 3) relative to `home`."""
     ned = np.asarray(ned, dtype=float)
     ecef = home._ecef + ned @ home._ned_from_ecef
@@ -64,7 +65,7 @@ def ned_to_geodetic(ned: np.ndarray, home: Home) -> tuple[np.ndarray, np.ndarray
     return np.asarray(lat), np.asarray(lon), np.asarray(alt)
 
 
-def geodetic_to_ned(lat_deg: np.ndarray, lon_deg: np.ndarray, alt_m: np.ndarray, home: Home) -> np.ndarray:
+def geodetic_to_ned(lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike, home: Home) -> np.ndarray:
     """NED points (…, 3) of geodetic coordinates relative to `home`."""
     x, y, z = _to_ecef().transform(lon_deg, lat_deg, alt_m)
     ecef = np.stack(np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float), np.asarray(z, float)), -1)

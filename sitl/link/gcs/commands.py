@@ -153,7 +153,7 @@ class CommandService:
         handler = self._handlers.get(cmd.command)
         if handler is None:
             self.v.rejections.reject("unsupported command", str(cmd.command))
-            outcome, extra = UNSUPPORTED, []
+            outcome, extra = UNSUPPORTED, list[Message]()
         else:
             try:
                 outcome, extra = handler(cmd, ctx)

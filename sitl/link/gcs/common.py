@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeAlias
 
 from pymavlink.dialects.v20 import development as mavlink
 
@@ -29,7 +29,7 @@ __all__ = [
     "mavlink",
 ]
 
-Message = mavlink.MAVLink_message
+Message: TypeAlias = mavlink.MAVLink_message
 Reply = tuple[int, Message]  # (link id, message): what every service returns, addressed per link
 
 AUTOPILOT_COMPONENT = 1  # MAV_COMP_ID_AUTOPILOT1: MAVSDK and QGC ignore other compids for the vehicle
