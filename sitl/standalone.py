@@ -32,7 +32,7 @@ import numpy as np
 from sitl.control.interface import Battery, Event
 from sitl.env import EnvironmentConfig
 from sitl.link.datagram import DatagramLink, LinkSpec
-from sitl.link.signing import SETUP_SIGNING, sign_outgoing
+from sitl.link.signing import SETUP_SIGNING, now_timestamp, sign_outgoing
 from sitl.world import World
 
 log = logging.getLogger("sitl.standalone")
@@ -176,6 +176,8 @@ class Standalone:
             targets = [link.id for link in self.links] if link_id is None else [link_id]
             for lid in targets:
                 mav = self._packers[(pilot.system_id, lid)]
+                if mav.signing.sign_outgoing:  # pymavlink adds 10 µs a frame: keep it on the wall clock
+                    mav.signing.timestamp = max(mav.signing.timestamp, now_timestamp())
                 try:
                     frames.setdefault(lid, []).append(bytes(msg.pack(mav)))
                 except Exception as e:  # a field out of range is our bug: say which, keep flying

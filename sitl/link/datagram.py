@@ -89,8 +89,12 @@ class DatagramLink:
             if self.spec.mode == "udpin":
                 self.sock.bind((self.spec.host, self.spec.port))
             else:
-                self.sock.bind((LOCALHOST if _is_loopback(self.spec.host) else "", 0))
                 self._remote = (socket.gethostbyname(self.spec.host), self.spec.port)
+                if _is_loopback(self.spec.host):
+                    self.sock.bind((LOCALHOST, 0))
+                else:  # an ephemeral port on the way out; the kernel then takes datagrams from the peer only
+                    self.sock.bind(("", 0))
+                    self.sock.connect(self._remote)
         except OSError as e:
             self.sock.close()
             raise LinkSpecError(f"{self.spec}: cannot open ({e.strerror or e})") from None
@@ -126,11 +130,12 @@ class DatagramLink:
             except OSError as e:
                 log.warning("%s: receive failed: %s", self.label, e)
                 break
-            if self.spec.mode == "udpin":
-                self._heard(address)
-            out.extend(self.decoder.feed(data))
+            accepted = self.decoder.feed(data)
             if self.decoder.buffered:
                 self.decoder.discard("truncated frame at datagram end")
+            if accepted and self.spec.mode == "udpin":
+                self._heard(address)  # only a sender whose frames pass (and verify) becomes a client
+            out.extend(accepted)
         self.stats.received += len(out)
         return out
 

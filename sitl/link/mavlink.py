@@ -181,4 +181,6 @@ class Encoder:
         self.mav.WIRE_PROTOCOL_VERSION = "2.0"
 
     def pack(self, msg: mavlink.MAVLink_message) -> bytes:
-        return bytes(msg.pack(self.mav))
+        frame = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256  # pymavlink advances it only in send(), which we don't use
+        return frame
