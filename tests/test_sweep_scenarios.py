@@ -218,3 +218,20 @@ def test_cli_batch_falls_back_with_a_note(tmp_path: Path) -> None:
     assert p.returncode == 0, p.stderr
     assert "--batch: events.2 (command 'hold'): a condition" in p.stderr and "one seed per run" in p.stderr
     assert len(S.read_table(tmp_path / "r.csv")) == 1
+
+
+def test_motor_faults_batch_only_when_the_stack_ignores_esc_telemetry() -> None:
+    """FD_ACT_EN = 1 (default): the per-vehicle failure detector would act, so the batch refuses;
+    FD_ACT_EN = 0: the stack flies the same with or without telemetry, so the batch takes it."""
+    base = {
+        "vehicle": "iris",
+        "duration": 4.0,
+        "events": [
+            {"at": 0.1, "command": "arm"},
+            {"at": 0.2, "command": "takeoff", "altitude": 3.0},
+            {"at": 2.0, "fault": "motor", "rotor": 0, "efficiency": 0.9},
+        ],
+    }
+    with pytest.raises(BatchUnsupportedError, match="motor-failure detection"):
+        check_batchable(Scenario(base))
+    check_batchable(Scenario({**base, "params": {"FD_ACT_EN": 0}}))

@@ -58,15 +58,12 @@ class BatchUnsupportedError(ValueError):
     """The scenario uses something the batch path does not vectorize (named in the message)."""
 
 
-def stack_detects_motor_failures() -> bool:
-    """Whether the built-in stack takes ESC telemetry (`FlightStack.update(..., motor_speeds)`) to
-    detect a failed motor and re-allocate: that logic is per vehicle and not in `BatchStack`, so
-    motor and actuator faults then go to the per-run path."""
-    import inspect
-
-    from sitl.control.stack import FlightStack
-
-    return "motor_speeds" in inspect.signature(FlightStack.update).parameters
+def stack_detects_motor_failures(params: dict[str, float] | None = None) -> bool:
+    """Whether the built-in stack, with these start parameters, detects a failed motor from ESC
+    telemetry and re-allocates (FD_ACT_EN, on by default): that logic is per vehicle and not in
+    `BatchStack`, so motor and actuator faults then go to the per-run path. With FD_ACT_EN = 0 the
+    stack ignores the telemetry and the batch flies the same."""
+    return float((params or {}).get("FD_ACT_EN", 1)) >= 1
 
 
 def check_batchable(scenario: Any) -> None:
@@ -85,7 +82,7 @@ def check_batchable(scenario: Any) -> None:
             raise BatchUnsupportedError(f"{where}: a condition (when) is evaluated per run")
         if e.until is not None:
             raise BatchUnsupportedError(f"{where}: a clearing condition (until) is evaluated per run")
-        if e.action == "fault" and e.name in ("motor", "actuator") and stack_detects_motor_failures():
+        if e.action == "fault" and e.name in ("motor", "actuator") and stack_detects_motor_failures(spec.params):
             raise BatchUnsupportedError(f"{where}: the built-in stack's motor-failure detection runs per vehicle")
     for c in spec.checks:
         if c.kind not in SUPPORTED_CHECKS:

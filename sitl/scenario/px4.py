@@ -216,8 +216,8 @@ class Px4Pilot:
                 1.0,
                 0.0,
                 nan if yaw is None else math.radians(yaw),
-                int(lat * 1e7),
-                int(lon * 1e7),
+                round(lat * 1e7),
+                round(lon * 1e7),
                 alt,
             )
         elif name == "mission":
@@ -248,9 +248,9 @@ class Px4Pilot:
         local = item.frame == 1
         if local:
             lat, lon, alt = self._global(None, np.array([item.x, item.y, item.z]))
-            frame, x, y, z = 0, int(lat * 1e7), int(lon * 1e7), alt  # PX4 refuses LOCAL_NED items
+            frame, x, y, z = 0, round(lat * 1e7), round(lon * 1e7), alt  # PX4 refuses LOCAL_NED items
         else:
-            frame, x, y, z = item.frame, int(item.x * 1e7), int(item.y * 1e7), item.z
+            frame, x, y, z = item.frame, round(item.x * 1e7), round(item.y * 1e7), item.z
         self.mav.mav.mission_item_int_send(
             self.instance + 1,
             1,
