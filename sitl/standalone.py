@@ -213,6 +213,9 @@ class Standalone:
             link.rejections.reject("SETUP_SIGNING from an untrusted link")
             return
         key = bytes(msg.secret_key)
+        if not any(key):  # an all-zero key means "stop signing" in the spec: refused, never silently off
+            link.rejections.reject("SETUP_SIGNING with an all-zero key (disabling signing is not allowed)")
+            return
         for each in self.links:
             each.require_signing(key)
             for p in self.pilots:

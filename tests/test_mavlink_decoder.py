@@ -80,3 +80,12 @@ def test_a_flood_of_random_bytes_is_bounded_and_harmless() -> None:
     assert len(decoder._buffer) <= 1 << 20
     assert decoder.rejected["garbage bytes"] > 1_000_000
     assert times(decoder.feed(controls(9)))[-1:] == [9]  # and the next good frame is taken at once
+
+
+def test_an_unknown_incompat_flag_is_dropped_as_the_spec_says() -> None:
+    frame = bytearray(controls(7))
+    frame[2] |= 0x02  # no such incompatibility flag: a receiver must not try to parse it
+    decoder = Decoder()
+    got = decoder.feed(bytes(frame) + controls(8))
+    assert times(got) == [8]
+    assert decoder.rejected["unknown incompat flags"] == 1

@@ -139,6 +139,11 @@ def test_setup_signing_only_from_a_trusted_link() -> None:
         time.sleep(0.3)
         assert not any(link.signed for link in vehicle.links)
         assert vehicle.links[0].rejections.counts["SETUP_SIGNING from an untrusted link"] == 1
+        good.mav.setup_signing_send(1, 1, [0] * 32, now_timestamp())  # "signing off": refused
+        time.sleep(0.3)
+        assert not any(link.signed for link in vehicle.links)
+        zero = "SETUP_SIGNING with an all-zero key (disabling signing is not allowed)"
+        assert vehicle.links[1].rejections.counts[zero] == 1
         good.mav.setup_signing_send(1, 1, list(KEY), now_timestamp())
         wait_for(lambda: all(link.signed for link in vehicle.links), 3, "signing enabled by the trusted link")
         bad.close()

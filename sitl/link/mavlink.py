@@ -79,6 +79,11 @@ class Decoder:
                     break
                 length = 8 + buf[i + 1]
                 msg_id = buf[i + 5]
+            if magic == MAGIC_V2 and buf[i + 2] & ~0x01:
+                # an incompatibility flag we do not implement (only "signed" exists): the spec says drop
+                self.rejections.reject("unknown incompat flags", count=1)
+                i += 1
+                continue
             limit = self._max_payload.get(msg_id)
             if limit is None or not 0 < buf[i + 1] <= limit:
                 # not a header this dialect can have (unknown id, or more payload than the message
