@@ -233,6 +233,7 @@ def serve(args: argparse.Namespace) -> int:
             seed=args.seed,
             environment=EnvironmentConfig(home=_home(args.home)),
             lockstep=lockstep,
+            host=args.px4_host,
         )
     except (OSError, ValueError) as e:
         if isinstance(e, ConfigError):
@@ -512,6 +513,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--harness", metavar="URL", help="serve a test harness on udp:HOST:PORT or tcp:HOST:PORT")
     p.add_argument("--instance", type=int, default=0, help="PX4 instance (-i N): port 4560+N (default 0)")
+    p.add_argument(
+        "--px4-host",
+        default="127.0.0.1",
+        metavar="HOST",
+        help="address the PX4 simulator port listens on (default 127.0.0.1; 0.0.0.0 lets PX4 on another "
+        "machine connect — and anyone else: the simulator protocol has no authentication)",
+    )
     p.add_argument("--count", type=int, default=1, help="vehicles, on consecutive ports (default 1)")
     p.add_argument(
         "--fleet", metavar="FILE", help="a fleet file: [[vehicle]] tables (vehicle, position, yaw_deg, seed)"

@@ -61,3 +61,26 @@ def test_a_taken_port_is_one_clear_line() -> None:
     finally:
         first.send_signal(signal.SIGINT)
         first.communicate(timeout=30)
+
+
+def test_px4_host_chooses_the_listening_address() -> None:
+    """--px4-host binds the simulator port where the user says (here 127.0.0.2, still loopback)."""
+    instance = free_instance(1, low=120, high=240)
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", "run", "--autopilot", "px4", "--instance", str(instance),
+         "--px4-host", "127.0.0.2"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert process.stdout is not None
+        line = process.stdout.readline()
+        assert f"waits for PX4 on tcp:127.0.0.2:{4560 + instance}" in line, line
+        double = Px4Double(4560 + instance, host="127.0.0.2").start()
+        try:
+            double.wait_sensors(50, timeout=30.0)  # PX4 finds it there
+        finally:
+            double.stop()
+    finally:
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=30)
+    assert process.returncode == 0, err
