@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sitl.control.allocation import rotor_thrust_range
+from sitl.model._jit import njit
 from sitl.vehicle import Vehicle
 
 AXES_FULL = (2, 3, 4, 5)  # wrench rows F_z, M_x, M_y, M_z
@@ -96,23 +97,85 @@ class MotorFailureDetector:
             if measured.shape == self.expected.shape:
                 self.sync(measured)
             return []
-        u = np.asarray(commands, dtype=float)[self._channels]
-        reference = command_speed(self.vehicle, u)
-        tau = np.where(reference > self.expected, self._tau_up, self._tau_down)
-        self.expected += (1.0 - np.exp(-dt / tau)) * (reference - self.expected)
-        finite = np.isfinite(measured)
-        low = finite & (u > throttle_min) & (measured < speed_ratio * self.expected)
-        new: list[int] = []
-        for i in range(self.expected.shape[0]):
-            if not low[i]:
-                self._low_since[i] = -1
-                continue
-            if self._low_since[i] < 0:
-                self._low_since[i] = time_us
-            if not self.failed[i] and time_us - int(self._low_since[i]) > timeout_s * 1e6:
-                self.failed[i] = True
-                new.append(i)
-        return new
+        c, r = self.vehicle.command, self.vehicle.rotor
+        flagged = _detect(
+            np.asarray(commands, dtype=float),
+            measured,
+            self._channels,
+            self.expected,
+            self._low_since,
+            self.failed,
+            time_us,
+            dt,
+            self._tau_up,
+            self._tau_down,
+            c.curve == "linear",
+            c.offset,
+            c.scale,
+            c.expo,
+            r.speed_min,
+            r.speed_max,
+            throttle_min,
+            speed_ratio,
+            round(timeout_s * 1e6),
+        )
+        return [int(i) for i in np.flatnonzero(flagged)]
+
+
+@njit
+def _detect(
+    commands: np.ndarray,
+    measured: np.ndarray,
+    channels: np.ndarray,
+    expected: np.ndarray,
+    low_since: np.ndarray,
+    failed: np.ndarray,
+    time_us: int,
+    dt: float,
+    tau_up: float,
+    tau_down: float,
+    linear: bool,
+    offset: float,
+    scale: float,
+    expo: float,
+    speed_min: float,
+    speed_max: float,
+    throttle_min: float,
+    speed_ratio: float,
+    timeout_us: int,
+) -> np.ndarray:
+    """One step of the detector for every rotor, in place: the modelled speed follows the command
+    through the command curve and the first-order lag (`command_speed`, rotor time constants);
+    a rotor asked for more than `throttle_min` but measured below `speed_ratio` × the model for
+    longer than `timeout_us` is flagged. A non-finite command or measurement re-starts that
+    rotor's model instead of poisoning it. Returns the newly flagged rotors as a mask."""
+    flagged = np.zeros(expected.shape[0], dtype=np.bool_)
+    for i in range(expected.shape[0]):
+        u = commands[channels[i]]
+        m = measured[i]
+        if not (math.isfinite(u) and math.isfinite(m)):
+            if math.isfinite(m):
+                expected[i] = m
+            low_since[i] = -1
+            continue
+        u = min(max(u, 0.0), 1.0)
+        if linear:
+            reference = offset + scale * u
+        else:
+            fraction = (1.0 - expo) * u + expo * u * u
+            reference = math.sqrt(speed_min**2 + (speed_max**2 - speed_min**2) * fraction)
+        reference = min(max(reference, speed_min), speed_max)
+        tau = tau_up if reference > expected[i] else tau_down
+        expected[i] += (1.0 - math.exp(-dt / tau)) * (reference - expected[i])
+        if not (u > throttle_min and m < speed_ratio * expected[i]):
+            low_since[i] = -1
+            continue
+        if low_since[i] < 0:
+            low_since[i] = time_us
+        if not failed[i] and time_us - low_since[i] > timeout_us:
+            failed[i] = True
+            flagged[i] = True
+    return flagged
 
 
 @dataclass(frozen=True)
