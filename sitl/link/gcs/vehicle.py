@@ -11,6 +11,7 @@ refused and counted in `rejections`, never raised. All timing is sim µs as pass
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -48,6 +49,8 @@ LOCAL_SETPOINT_FRAMES = {
     M.MAV_FRAME_BODY_NED,
     M.MAV_FRAME_BODY_OFFSET_NED,
 }
+
+log = logging.getLogger("sitl.link")
 
 
 class GcsVehicle:
@@ -199,8 +202,12 @@ class GcsVehicle:
         self.add_link(link_id)
         try:
             return self._handle(msg, link_id, time_us)
-        except (ValueError, TypeError, OverflowError, AttributeError, IndexError, KeyError) as e:
+        except (ValueError, OverflowError) as e:  # a field no conversion can take: the sender's mistake
             self.rejections.reject("malformed message", f"{msg.get_type()}: {e}")
+            return []
+        except Exception as e:  # our own bug: said loudly, with its traceback, yet the vehicle flies on
+            log.exception("vehicle %d: internal error handling %s", self.sysid, msg.get_type())
+            self.rejections.reject("internal error (see the log)", f"{msg.get_type()}: {type(e).__name__}")
             return []
 
     def _handle(self, msg: Message, link_id: int, time_us: int) -> list[Reply]:
