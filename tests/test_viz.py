@@ -619,3 +619,20 @@ def test_benchmark_prints_the_cost_of_recording(capsys) -> None:
     with capsys.disabled():
         print(f"\n{report}\n(blocks of {steps} steps; short run, indicative only)")
     assert report.count("\n") == len(cases) + 1 and all(len(c.wall_us) == 2 for c in cases)
+
+
+def test_ctrl_c_during_a_batch_lands_after_it() -> None:
+    """The recorder sends a batch inside `signals_deferred`: a SIGINT there waits until the batch
+    is out (it used to drop the batch half-sent), then arrives as the KeyboardInterrupt it is."""
+    import os
+    import signal as sig
+
+    from sitl.viz.recorder import signals_deferred
+
+    inside = []
+    with pytest.raises(KeyboardInterrupt), signals_deferred():
+        os.kill(os.getpid(), sig.SIGINT)
+        time.sleep(0.05)
+        inside.append("still running")
+    assert inside == ["still running"]
+    assert sig.getsignal(sig.SIGINT) is sig.default_int_handler

@@ -49,9 +49,11 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
+import signal
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -149,6 +151,33 @@ class _Throttle:
         self.count += 1
         if self.count == 1 or len(str(self.count)) > len(str(self.count - 1)):
             log.warning(message + " [%d× so far]", *args, self.count)
+
+
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT/SIGTERM for the duration (main thread only: Python runs signal handlers there),
+    then deliver the first one to the handler that was in place. A batch is built from the ring
+    buffers and then emptied; a KeyboardInterrupt in between would drop steps already recorded."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[tuple[int, Any]] = []
+    saved: dict[int, Any] = {}
+    for sig in (int(signal.SIGINT), int(signal.SIGTERM)):
+        with contextlib.suppress(ValueError, OSError):  # not allowed here (embedded): nothing to hold
+            saved[sig] = signal.signal(sig, lambda signum, frame: caught.append((signum, frame)))
+    try:
+        yield
+    finally:
+        for number, handler in saved.items():
+            signal.signal(number, handler)
+        if caught:
+            signum, frame = caught[0]
+            handler = saved.get(signum)
+            if callable(handler):
+                handler(signum, frame)  # e.g. KeyboardInterrupt, now that the batch is out
+            elif handler == signal.SIG_DFL:
+                os.kill(os.getpid(), signum)
 
 
 class FlightRecorder:
@@ -614,7 +643,8 @@ class FlightRecorder:
             self._flushing = True
             errors = self._send_errors
             try:
-                self._send_batch(n)
+                with signals_deferred():  # Ctrl-C mid-batch would lose the batch: it lands after it
+                    self._send_batch(n)
             except Exception as e:  # a bug of ours rather than the SDK's: still never into the step
                 self._send_errors += 1
                 self._last_error = f"{type(e).__name__}: {e}"
