@@ -11,27 +11,10 @@ from pathlib import Path
 import pytest
 
 from sitl.viz.readback import read_rrd
+from tests.scenario_texts import TOO_HIGH
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "tests" / "scenarios"
-
-FAILING = """
-name = "too_high"
-duration = 3.0
-[[events]]
-at = 0.5
-command = "arm"
-[[events]]
-at = 0.6
-command = "takeoff"
-altitude = 2.0
-[[checks]]
-kind = "altitude"
-target = 50.0
-tolerance = 0.1
-from = 2.0
-to = 3.0
-"""
 
 PASSING = """
 name = "sits_still"
@@ -76,7 +59,7 @@ def suite(tmp_path: Path) -> Path:
     a vehicle file that a directory search must leave alone."""
     d = tmp_path / "scenarios"
     (d / "nested").mkdir(parents=True)
-    (d / "too_high.toml").write_text(FAILING)
+    (d / "too_high.toml").write_text(TOO_HIGH)
     (d / "nested" / "sits_still.toml").write_text(PASSING)
     (d / "typo.toml").write_text(MALFORMED)
     (d / "broken.toml").write_text(UNPARSABLE)

@@ -16,26 +16,9 @@ from pathlib import Path
 import pytest
 
 from sitl.viz.readback import read_rrd
+from tests.scenario_texts import TOO_HIGH
 
 pytest_plugins = ["pytester"]
-
-FAILING_SCENARIO = """
-name = "too_high"
-duration = 3.0
-[[events]]
-at = 0.5
-command = "arm"
-[[events]]
-at = 0.6
-command = "takeoff"
-altitude = 2.0
-[[checks]]
-kind = "altitude"
-target = 50.0
-tolerance = 0.1
-from = 2.0
-to = 3.0
-"""
 
 TESTS = """
 import pytest
@@ -87,7 +70,7 @@ def _properties(xml_path: Path) -> dict[str, dict[str, str]]:
 
 
 def test_failing_tests_keep_a_valid_recording_named_in_the_report(pytester: pytest.Pytester) -> None:
-    pytester.makefile(".toml", too_high=FAILING_SCENARIO)
+    pytester.makefile(".toml", too_high=TOO_HIGH)
     pytester.makepyfile(test_flights=TESTS)
     result = pytester.runpytest_inprocess("--junit-xml=report.xml", "-p", "no:cacheprovider")
     result.assert_outcomes(passed=1, failed=2)

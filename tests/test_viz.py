@@ -30,6 +30,7 @@ from sitl.viz.readback import read_rrd
 from sitl.viz.recorder import FlightRecorder, level_name, record_fleet
 from sitl.viz.sinks import Recording, SinkSpec, parse_sink
 from sitl.world import World
+from tests.demo_recording import record_demo
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # px4_double, as the bridge tests use it
@@ -393,17 +394,7 @@ def test_same_seed_same_recording(tmp_path: Path) -> None:
 
 # --- the command line -----------------------------------------------------------------------------
 def test_sitl_run_rerun_save_writes_a_readable_file(tmp_path: Path) -> None:
-    path = tmp_path / "demo.rrd"
-    done = subprocess.run(
-        [
-            *(sys.executable, "-m", "sitl.cli", "run", "--demo", "--speed", "max", "--duration", "4"),
-            *("--rerun", f"save:{path}"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=tmp_path,
-    )
+    path, done = record_demo(tmp_path, 4)
     assert done.returncode == 0, done.stderr
     assert f"saving to {path}" in done.stdout and "sitl view" in done.stderr
     got = read_rrd(path)

@@ -10,8 +10,6 @@ coloured vehicle), and the time cursor moving what is drawn.
 from __future__ import annotations
 
 import io
-import subprocess
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -24,6 +22,7 @@ from sitl.viz.recorder import FlightRecorder
 from sitl.viz.screenshot import HeadlessUnavailableError, HeadlessViewer
 from sitl.viz.sinks import Recording
 from sitl.world import World
+from tests.demo_recording import record_demo
 
 pytestmark = pytest.mark.screenshot
 
@@ -70,17 +69,7 @@ def coloured(img: np.ndarray) -> np.ndarray:
 
 def test_a_flight_from_sitl_run_renders(tmp_path: Path, viewer: HeadlessViewer) -> None:
     """The real command line's recording, default layout: the whole viewer is not blank."""
-    path = tmp_path / "flight.rrd"
-    done = subprocess.run(
-        [
-            *(sys.executable, "-m", "sitl.cli", "run", "--demo", "--speed", "max", "--duration", "12"),
-            *("--rerun", f"save:{path}"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        cwd=tmp_path,
-    )
+    path, done = record_demo(tmp_path, 12, "flight.rrd")
     assert done.returncode == 0, done.stderr
     viewer.open(path)
     img = pixels(viewer.screenshot(time_s=8.0))
