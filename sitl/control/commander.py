@@ -83,31 +83,6 @@ def battery_level(remaining: float, level: int, low: float, critical: float, eme
 
 
 @njit
-def battery_levels(
-    remaining: np.ndarray,
-    armed: np.ndarray,
-    level: np.ndarray,
-    low: float,
-    critical: float,
-    emergency: float,
-    rising: np.ndarray,
-) -> bool:
-    """`battery_level` of every armed row, in place; `rising[i]` marks the rows whose level rose
-    now. Returns whether any row rose."""
-    any_rising = False
-    for i in range(level.shape[0]):
-        rising[i] = False
-        if not armed[i]:
-            continue
-        now = battery_level(remaining[i], level[i], low, critical, emergency)
-        if now > level[i]:
-            level[i] = now
-            rising[i] = True
-            any_rising = True
-    return any_rising
-
-
-@njit
 def disarm_reason(
     armed: bool,
     on_ground: bool,
@@ -152,3 +127,61 @@ def auto_disarm(
         if reason[i] != KEEP:
             any_row = True
     return any_row
+
+
+# failsafe triggers (bits of `failsafe_triggers`), handled in this order (PX4 commander's
+# failsafe state machine: each trigger's action, unless a stronger one already runs)
+ESTIMATE_LOST, BATTERY_ROSE, LINK_LOST, OFFBOARD_LOST = 1, 2, 4, 8
+# the parameters `failsafe_triggers` reads, as one vector in this order
+FAILSAFE_PARAMS = ("BAT_LOW_THR", "BAT_CRIT_THR", "BAT_EMERGEN_THR", "COM_DL_LOSS_T", "COM_OF_LOSS_T")
+
+
+@njit
+def failsafe_triggers(
+    armed: np.ndarray,
+    on_ground: np.ndarray,
+    valid: np.ndarray,
+    finite: np.ndarray,
+    mode: np.ndarray,
+    land_mode: int,
+    offboard_mode: int,
+    remaining: np.ndarray,
+    level: np.ndarray,
+    gcs_at: np.ndarray,
+    gcs_lost: np.ndarray,
+    offboard_at: np.ndarray,
+    params: np.ndarray,
+    now: int,
+    out: np.ndarray,
+) -> bool:
+    """Per armed row, the failsafe triggers of this step (bits into `out`; whether any fired):
+    the position estimate lost in flight (not already landing: PX4's Descend), a battery level
+    that rose (`battery_level`, raised in place), the ground-station link silent for
+    COM_DL_LOSS_T (only once heard; NAV_DLL_ACT), offboard setpoints older than COM_OF_LOSS_T in
+    OFFBOARD. `params`: the values of `FAILSAFE_PARAMS`. The caller takes the actions, in bit
+    order, with the mode as each leaves it."""
+    low, critical, emergency = params[0], params[1], params[2]
+    link_loss_us, offboard_loss_us = params[3] * 1e6, params[4] * 1e6
+    fired = False
+    for i in range(out.shape[0]):
+        bits = 0
+        if armed[i]:
+            if not on_ground[i] and (not valid[i] or not finite[i]) and mode[i] != land_mode:
+                bits |= ESTIMATE_LOST
+            now_level = battery_level(remaining[i], level[i], low, critical, emergency)
+            if now_level > level[i]:
+                level[i] = now_level
+                bits |= BATTERY_ROSE
+            if gcs_at[i] >= 0 and not gcs_lost[i] and now - gcs_at[i] > link_loss_us:
+                bits |= LINK_LOST
+            if mode[i] == offboard_mode and not offboard_fresh(offboard_at[i], now, offboard_loss_us):
+                bits |= OFFBOARD_LOST
+        out[i] = bits
+        fired = fired or bits != 0
+    return fired
+
+
+@njit
+def offboard_fresh(offboard_at: int, now: int, offboard_loss_us: float) -> bool:
+    """An offboard setpoint came within COM_OF_LOSS_T (`offboard_at` < 0: none ever came)."""
+    return offboard_at >= 0 and now - offboard_at <= offboard_loss_us

@@ -1,4 +1,7 @@
-"""Mission items as uploaded (MISSION_ITEM_INT) → what the stack flies: commands, frames, targets.
+"""Missions: items as uploaded (MISSION_ITEM_INT) → what the stack flies (commands, frames,
+targets), and `Mission`, one vehicle's mission as PX4's navigator flies it (`src/modules/
+navigator/mission.cpp`, `mission_block.cpp`: takeoff, waypoints with acceptance radius and hold
+time, loiter, land, RTL, DO_JUMP, DO_CHANGE_SPEED).
 
 Frames (MAV_FRAME): GLOBAL 0 and GLOBAL_INT 5 carry MSL altitude; GLOBAL_RELATIVE_ALT 3 and 6
 (and the terrain frames 10/11, flown as relative: there is no terrain model) carry altitude
@@ -9,11 +12,16 @@ longitude both 0 mean "here" (PX4 takes NaN, ArduPilot 0, for items like takeoff
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sitl.control.interface import MissionItem
+from sitl.control.interface import MissionItem, MissionState, Severity
+from sitl.control.rows import HOLD, MISSION
 from sitl.env.geodesy import Home, geodetic_to_ned
+
+if TYPE_CHECKING:
+    from sitl.control.engine import StackEngine
 
 NAV_WAYPOINT = 16
 NAV_LOITER_UNLIM = 17
@@ -91,3 +99,279 @@ def target(item: MissionItem, origin: Home, home_ned: np.ndarray) -> tuple[float
         return nan, nan, down
     p = geodetic_to_ned(np.array(item.x), np.array(item.y), np.array(alt), origin)
     return float(p[0]), float(p[1]), float(p[2])
+
+
+_ACTIVE, _COMPLETE = MissionState.ACTIVE, MissionState.COMPLETE
+
+
+class Mission:
+    """One row's mission (row `row` of the engine `host`): the items, where it is in them, and
+    each step's guidance of the current item, written into the row's setpoint through the
+    engine's flight-task helpers (`hold_at`, `descend_at`). Requests answer with a denial text
+    ("" = accepted)."""
+
+    def __init__(self, host: StackEngine, row: int) -> None:
+        self.host = host
+        self.row = row
+        self.items: list[MissionItem] = []
+        self.first = 0  # 1 when seq 0 is an ArduPilot-style home placeholder
+        self.index = 0
+        self._state = MissionState.NO_MISSION
+        self.item_started = False
+        self.reached_at: int | None = None
+        self.item_target = np.zeros(3)
+        self.climb_origin = np.zeros(2)
+        self.speed: float | None = None  # DO_CHANGE_SPEED (None: cruise)
+        self.jumps: dict[int, int] = {}  # DO_JUMP seq → repeats left
+        self._phase = ""  # of the current item: takeoff, climb, approach, descend, landed
+
+    # the row's flags the per-step kernel reads follow the state and the phase
+    @property
+    def state(self) -> MissionState:
+        return self._state
+
+    @state.setter
+    def state(self, value: MissionState) -> None:
+        self._state = value
+        self.host.rows.mission_active[self.row] = value == _ACTIVE
+
+    @property
+    def phase(self) -> str:
+        return self._phase
+
+    @phase.setter
+    def phase(self, value: str) -> None:
+        self._phase = value
+        self.host.rows.mission_takeoff[self.row] = value == "takeoff"
+
+    @property
+    def flyable(self) -> bool:
+        return len(self.items) > self.first
+
+    @property
+    def state_is_active(self) -> bool:
+        return self._state == _ACTIVE
+
+    def pause(self) -> None:
+        self.state = MissionState.PAUSED
+
+    # --- requests ----------------------------------------------------------------------------
+    def upload(self, items: list[MissionItem]) -> str:
+        host, row = self.host, self.row
+        items = [i for i in items if i.mission_type == 0]
+        reason = validate(items)
+        if reason is not None:
+            return reason
+        self.items = list(items)
+        self.first = 1 if is_home_placeholder(self.items, host.origin, host.rows.home[row]) else 0
+        self.index = self.first
+        self.state = MissionState.NOT_STARTED if self.flyable else MissionState.NO_MISSION
+        self.jumps = {}
+        self.item_started = False
+        if host.rows.mode[row] == MISSION and host.rows.armed[row]:
+            if self.flyable:
+                self.state = _ACTIVE
+                self.start_item()
+            else:
+                host.enter_hold(row, "Mission cleared: hold")
+        return ""
+
+    def clear(self) -> None:
+        self.items = []
+        self.first = self.index = 0
+        self.state = MissionState.NO_MISSION
+        if self.host.rows.mode[self.row] == MISSION:
+            self.host.enter_hold(self.row, "Mission cleared: hold")
+
+    def start(self, first: int | None = None) -> str:
+        host, row = self.host, self.row
+        if not self.flyable:
+            return "Mission denied: no valid mission"
+        if not host.position_ok(row):
+            return "Mission denied: no valid position estimate"
+        if first is not None:
+            if not 0 <= first < len(self.items):
+                return f"Mission denied: no item {first}"
+            self.index = max(first, self.first)
+        elif self.state == _COMPLETE:
+            self.index = self.first
+        self.speed = None
+        self.jumps = {}
+        host.switch(row, MISSION)
+        if host.rows.armed[row]:
+            self.state = _ACTIVE
+            self.start_item()
+        else:
+            self.state = MissionState.NOT_STARTED
+            self.item_started = False
+        return ""
+
+    def set_current(self, seq: int) -> str:
+        host, row = self.host, self.row
+        if not 0 <= seq < len(self.items):
+            return f"No mission item {seq}"
+        self.index = max(int(seq), self.first)
+        if host.rows.mode[row] == MISSION and host.rows.armed[row]:
+            if self.state == _COMPLETE:
+                self.state = _ACTIVE
+            self.start_item()
+        else:
+            self.item_started = False
+        return ""
+
+    def begin(self) -> None:
+        """Armed in MISSION: fly from the current item."""
+        self.start_item()
+        self.state = _ACTIVE
+
+    def landed(self) -> None:
+        """Auto-disarmed after landing: a mission that was flying is finished."""
+        if self.host.rows.mode[self.row] == MISSION and self.state == _ACTIVE:
+            self.complete()
+
+    # --- the items ---------------------------------------------------------------------------
+    def start_item(self) -> None:
+        """Begin the current item: resolve its target (here where it gives none)."""
+        host, row = self.host, self.row
+        self.item_started = True
+        self.reached_at = None
+        self.phase = ""
+        if self.index >= len(self.items):
+            return
+        item = self.items[self.index]
+        here = host.est[row, 0:3].copy()
+        if item.command in POSITION_COMMANDS:
+            n, east, d = target(item, host.origin, host.rows.home[row])
+            self.item_target[:] = (
+                n if math.isfinite(n) else here[0],
+                east if math.isfinite(east) else here[1],
+                d if math.isfinite(d) else here[2],
+            )
+            if item.command == NAV_TAKEOFF:
+                self.phase = "takeoff"
+                self.item_target[0:2] = here[0:2]
+            elif host.rows.on_ground[row] and item.command != NAV_LAND:
+                self.phase = "climb"  # PX4 climbs vertically before the first waypoint
+                self.climb_origin[:] = here[0:2]
+            if item.command == NAV_LAND:
+                self.phase = "approach"
+            yaw = item.param4
+            if item.command in (NAV_WAYPOINT, NAV_LAND, NAV_TAKEOFF) and math.isfinite(yaw):
+                host.rows.yaw[row] = math.radians(yaw)
+
+    def _reached(self) -> None:
+        item = self.items[self.index]
+        self.host.emit(self.row, "mission_item_reached", f"Reached mission item {item.seq}", seq=item.seq)
+
+    def _advance(self) -> None:
+        if self.index + 1 >= len(self.items):
+            self.complete()
+            return
+        self.index += 1
+        self.start_item()
+
+    def complete(self) -> None:
+        """The last item is done: hold at it (PX4 loiters), unless it landed."""
+        host, row = self.host, self.row
+        self.state = _COMPLETE
+        host.emit(row, "text", "Mission finished")
+        last = self.items[self.index] if self.index < len(self.items) else None
+        if last is not None and last.command == NAV_LAND:
+            return
+        if host.rows.armed[row] and not host.rows.on_ground[row]:
+            host.target(row)[:] = self.item_target
+            host.rows.goto_speed[row] = math.nan
+            host.switch(row, HOLD)
+
+    # --- the step ----------------------------------------------------------------------------
+    def guide(self) -> None:
+        """This step's setpoint for the row in MISSION (a mode it switches to — HOLD at the end,
+        RTL — is guided by the engine's kernel in the same step)."""
+        host, row = self.host, self.row
+        if self.state != _ACTIVE:
+            host.hold_at(row, self.item_target.copy() if self.state == _COMPLETE else host.target(row).copy())
+            return
+        if not self.item_started:
+            self.start_item()
+        for _ in range(len(self.items) + 1):  # DO items complete at once, several per step
+            item = self.items[self.index]
+            cmd = item.command
+            if cmd in POSITION_COMMANDS:
+                self._fly_item(item)
+                return
+            if cmd == NAV_RETURN_TO_LAUNCH:
+                self._reached()
+                self.state = _COMPLETE
+                host.emit(row, "text", "Mission finished: returning")
+                host.return_to_launch(row)
+                return
+            # airspeed (0) or ground speed (1): a multicopter flies ground speed either way
+            speed = item.param2
+            kind = item.param1 if math.isfinite(item.param1) else 1.0
+            if cmd == DO_CHANGE_SPEED and math.isfinite(speed) and speed > 0 and int(kind) in (0, 1):
+                self.speed = float(item.param2)
+            self._reached()
+            if cmd == DO_JUMP:
+                left = self.jumps.get(item.seq, int(item.param2))
+                if left != 0:
+                    self.jumps[item.seq] = left - 1 if left > 0 else left
+                    self.index = max(int(item.param1), self.first)
+                    self.start_item()
+                    continue
+            before = self.state
+            self._advance()
+            if self.state != before:
+                if host.rows.mode[row] == MISSION:
+                    self.guide()
+                return
+        host.hold_at(row, host.target(row).copy())
+
+    def _fly_item(self, item: MissionItem) -> None:
+        host, row = self.host, self.row
+        p = host.p
+        pos = host.est[row, 0:3]
+        tgt = self.item_target
+        speed = self.speed or p["MPC_XY_CRUISE"]
+        if self.phase in ("takeoff", "climb"):
+            takeoff = self.phase == "takeoff"
+            host.hold_at(row, (float(tgt[0] if takeoff else pos[0]), float(tgt[1] if takeoff else pos[1]),
+                               float(tgt[2])), speed)  # fmt: skip
+            if not takeoff:
+                host.target(row)[0:2] = self.climb_origin
+            if float(pos[2]) <= tgt[2] + p["NAV_MC_ALT_RAD"]:
+                if takeoff:
+                    self._reached()
+                    self.phase = ""
+                    self._advance()
+                    return
+                self.phase = ""
+            return
+        if item.command == NAV_LAND:
+            if self.phase == "approach":
+                host.hold_at(row, (float(tgt[0]), float(tgt[1]), float(pos[2])), speed)
+                if math.hypot(float(pos[0]) - tgt[0], float(pos[1]) - tgt[1]) < p["NAV_ACC_RAD"]:
+                    self.phase = "descend"
+            if self.phase == "descend":
+                host.rows.landing[row] = True
+                host.descend_at(row, float(tgt[0]), float(tgt[1]), float(pos[2]))
+                if host.rows.on_ground[row]:
+                    self.phase = "landed"
+                    self._reached()
+                    self.state = _COMPLETE
+                    host.emit(row, "text", "Mission finished: landed", Severity.INFO)
+            return
+        host.hold_at(row, tgt.copy(), speed)
+        radius = item.param2 if item.command == NAV_WAYPOINT and item.param2 > 0 else p["NAV_ACC_RAD"]
+        if self.reached_at is None:
+            horizontal = math.hypot(float(pos[0]) - tgt[0], float(pos[1]) - tgt[1])
+            if horizontal <= radius and abs(float(pos[2]) - tgt[2]) <= p["NAV_MC_ALT_RAD"]:
+                self.reached_at = host.now
+                self._reached()
+            return
+        if item.command == NAV_LOITER_UNLIM:
+            return
+        hold = item.param1 if item.command in (NAV_WAYPOINT, NAV_LOITER_TIME) else 0.0
+        if not math.isfinite(hold) or hold < 0:
+            hold = 0.0
+        if host.now - self.reached_at >= hold * 1e6:
+            self._advance()

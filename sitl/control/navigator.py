@@ -1,63 +1,108 @@
-"""Navigator: return to launch (PX4 `src/modules/navigator/rtl.cpp`, RTL_RETURN_ALT /
-NAV_ACC_RAD / NAV_MC_ALT_RAD): climb to the return altitude if lower, fly home at it, descend
-and land on the land speed profile.
+"""Navigator: return to launch and offboard (PX4 `src/modules/navigator/rtl.cpp`, RTL_RETURN_ALT /
+NAV_ACC_RAD / NAV_MC_ALT_RAD; the offboard setpoint handling of `mc_pos_control` /
+`FlightTaskOffboard`), one row's step, compiled: `engine.guide_rows` calls them for the rows
+in RTL or OFFBOARD. The mission items are `sitl.control.mission_runner.Mission`'s (per vehicle,
+Python: item lists).
 
-One step of one row, written into that row's setpoint views: `FlightStack` calls it for its
-vehicle, the batch path for each of its rows in RTL, so both fly the same bits. Python on
-purpose (not compiled): the home-radius test uses CPython's `math.hypot`, which differs from
-libm's (numba's, numpy's) in the last bit for about one input in 200, and the per-vehicle stack
-has always used it. The mission items stay in `FlightStack` (per vehicle).
+RTL: climb to the return altitude if lower, fly home at it, descend and land on the land speed
+profile.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 
 import numpy as np
 
+from sitl.control import cascade
 from sitl.control.flight_tasks import descent_speed
+from sitl.control.rows import O_ACCEL, O_POSITION, O_VELOCITY, O_YAW, O_YAW_RATE
+from sitl.model.jit import njit
+from sitl.model.quaternion import yaw_of
 
 NONE, CLIMB, RETURN, LAND = 0, 1, 2, 3  # RTL phases
-PHASES = {"climb": CLIMB, "return": RETURN, "land": LAND}
-PHASE_NAMES = {NONE: "", CLIMB: "climb", RETURN: "return", LAND: "land"}
+OFFBOARD_YAW_STEP_S = 0.004  # a yaw-rate setpoint's heading leads by one 250 Hz step
+_SP, _SV, _SA = cascade.S_POSITION, cascade.S_VELOCITY, cascade.S_ACCEL
 
 
-def guide_rtl(
+@njit
+def rtl_row(
     phase: int,
-    position: np.ndarray,
-    velocity: np.ndarray,
+    est: np.ndarray,
     home: np.ndarray,
-    target: np.ndarray,
-    velocity_sp: np.ndarray,
-    acceleration_sp: np.ndarray,
-    p: Mapping[str, float],
+    sp: np.ndarray,
+    return_alt: float,
+    alt_radius: float,
+    acceptance_radius: float,
+    land_alt1: float,
+    land_alt2: float,
+    fast: float,
+    slow: float,
 ) -> int:
-    """One RTL step: writes the row's target, velocity and acceleration setpoints (views, in
-    place) and returns the phase it is in now (`NONE` in, nothing written). The caller sets the
-    yaw rate 0 and the cruise speed, and lands (`landing`) once the phase is `LAND`."""
-    safe = float(home[2]) - p["RTL_RETURN_ALT"]
+    """One RTL step of one row: writes the row's target, velocity and acceleration setpoints
+    (`sp`, the cascade's setpoint row) from its estimate row and home, and returns the phase it is
+    in now (`NONE` in, nothing written). The caller sets the yaw rate 0 and the cruise speed, and
+    lands (`landing`) once the phase is `LAND`."""
+    if phase == NONE:
+        return phase
+    down = est[2]
+    safe = home[2] - return_alt
     if phase == CLIMB:
-        target[2] = min(float(target[2]), safe)
-        velocity_sp[:] = 0.0
-        acceleration_sp[:] = 0.0
-        if float(position[2]) <= safe + p["NAV_MC_ALT_RAD"] or target[2] >= float(position[2]) - 0.5:
+        sp[_SP + 2] = min(sp[_SP + 2], safe)
+        for k in range(3):
+            sp[_SV + k] = 0.0
+            sp[_SA + k] = 0.0
+        if down <= safe + alt_radius or sp[_SP + 2] >= down - 0.5:
             phase = RETURN
-            target[:] = (float(home[0]), float(home[1]), min(float(position[2]), safe))
+            sp[_SP] = home[0]
+            sp[_SP + 1] = home[1]
+            sp[_SP + 2] = min(down, safe)
     if phase == RETURN:
-        target[:] = (float(home[0]), float(home[1]), float(target[2]))
-        velocity_sp[:] = 0.0
-        acceleration_sp[:] = 0.0
-        near = math.hypot(float(position[0] - home[0]), float(position[1] - home[1])) < p["NAV_ACC_RAD"]
-        if near and float(np.hypot(velocity[0], velocity[1])) < 1.0:
+        sp[_SP] = home[0]
+        sp[_SP + 1] = home[1]
+        for k in range(3):
+            sp[_SV + k] = 0.0
+            sp[_SA + k] = 0.0
+        near = math.hypot(est[0] - home[0], est[1] - home[1]) < acceptance_radius
+        if near and math.hypot(est[3], est[4]) < 1.0:
             phase = LAND
     if phase == LAND:
-        target[:] = (float(home[0]), float(home[1]), math.nan)
-        velocity_sp[:] = (
-            0.0,
-            0.0,
-            descent_speed(float(home[2]) - float(position[2]), p["MPC_LAND_ALT1"], p["MPC_LAND_ALT2"],
-                          p["MPC_Z_VEL_MAX_DN"], p["MPC_LAND_SPEED"]),
-        )  # fmt: skip
-        acceleration_sp[:] = 0.0
+        sp[_SP] = home[0]
+        sp[_SP + 1] = home[1]
+        sp[_SP + 2] = math.nan
+        sp[_SV] = 0.0
+        sp[_SV + 1] = 0.0
+        sp[_SV + 2] = descent_speed(home[2] - down, land_alt1, land_alt2, fast, slow)
+        for k in range(3):
+            sp[_SA + k] = 0.0
     return phase
+
+
+@njit
+def offboard_row(o: np.ndarray, est: np.ndarray, sp: np.ndarray, yaw: float, yaw_rate: float) -> tuple[float, float]:
+    """One offboard step of one row: the external setpoint `o` (columns `rows.O_*`, NaN: not
+    given) into the cascade's setpoint row; returns the row's (yaw, yaw rate) setpoints. Position
+    takes precedence over velocity, velocity over acceleration (SET_POSITION_TARGET's type_mask);
+    acceleration alone flies without velocity feedback (the velocity setpoint follows the estimate)."""
+    has_acc = not math.isnan(o[O_ACCEL])
+    for k in range(3):
+        sp[_SA + k] = o[O_ACCEL + k] if has_acc else 0.0
+    has_vel = not math.isnan(o[O_VELOCITY])
+    if not math.isnan(o[O_POSITION]):
+        for k in range(3):
+            sp[_SP + k] = o[O_POSITION + k]
+            sp[_SV + k] = o[O_VELOCITY + k] if has_vel else 0.0
+    elif has_vel:
+        for k in range(3):
+            sp[_SP + k] = math.nan
+            sp[_SV + k] = o[O_VELOCITY + k]
+    elif has_acc:
+        for k in range(3):
+            sp[_SP + k] = math.nan
+            sp[_SV + k] = est[3 + k]
+    if not math.isnan(o[O_YAW]):
+        return o[O_YAW], 0.0
+    if not math.isnan(o[O_YAW_RATE]):
+        heading = yaw_of(est[6], est[7], est[8], est[9])
+        return heading + o[O_YAW_RATE] * OFFBOARD_YAW_STEP_S, o[O_YAW_RATE]
+    return yaw, yaw_rate

@@ -1,16 +1,12 @@
 """`StackRows`: N vehicles' flight-stack state as (N, …) arrays, the one structure the stack's
-parts (`land_detector`, `commander`, `flight_tasks`, `failure_detector`, the `cascade`) read and
-write in place.
+parts (`land_detector`, `commander`, `flight_tasks`, `navigator`, `failure_detector`, the
+`cascade`) read and write in place.
 
-Why: the same compiled parts serve `FlightStack` (one row) and the batch path (`sitl.scenario.
-batch`, N rows) — one code path, so the two cannot drift. Each part is a compiled row function
-(`land_detector.detect_row`, `commander.battery_level`, `commander.disarm_reason`) and its N-row
-kernel over these arrays, which calls it per row. `FlightStack` holds its one vehicle's commander
-and land detector state as Python scalars and calls the row functions (a numpy element costs
-0.1-0.25 µs to read or write, every step); its rows carry the cascade's arrays, and their
-commander fields keep their initial values — what a batch repeated from them starts from. A row is
-a vehicle; the columns of `estimate`/`setpoint`/`gains`/`vehicle`/`rotors`/`state`/`diagnostics`
-are `sitl.control.cascade`'s.
+Why: the same compiled parts serve one vehicle (`FlightStack`, one row) and N (the batch path):
+`sitl.control.engine.StackEngine` steps them over these rows, so the two cannot drift. A row is a
+vehicle; the columns of `estimate`/`setpoint`/`gains`/`vehicle`/`rotors`/`state`/`diagnostics` are
+`sitl.control.cascade`'s (the setpoint row's target, velocity and acceleration are what the flight
+tasks write); `offboard` holds the last external setpoint (NaN: that part not given).
 """
 
 from __future__ import annotations
@@ -20,9 +16,20 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from sitl.control import cascade
+from sitl.control.interface import LandedState, Mode
 from sitl.vehicle import Vehicle
 
-NO_TIME = -1  # `ground_since` of a row that is not on the ground
+NO_TIME = -1  # `ground_since` of a row that is not on the ground; a link never heard (`gcs_at`, `offboard_at`)
+
+# a row's mode as an integer (the kernels compare these): the position of the `Mode` member
+MODES: tuple[Mode, ...] = tuple(Mode)
+POSITION, HOLD, TAKEOFF, MISSION, RTL, LAND, OFFBOARD = (MODES.index(m) for m in (
+    Mode.POSITION, Mode.HOLD, Mode.TAKEOFF, Mode.MISSION, Mode.RTL, Mode.LAND, Mode.OFFBOARD))  # fmt: skip
+ON_GROUND, IN_AIR, TAKING_OFF, LANDING = (int(s) for s in (
+    LandedState.ON_GROUND, LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING))  # fmt: skip
+
+# offboard columns: position, velocity, acceleration, yaw, yaw rate (NaN: not given)
+O_POSITION, O_VELOCITY, O_ACCEL, O_YAW, O_YAW_RATE, O_SIZE = 0, 3, 6, 9, 10, 11
 
 
 @dataclass
@@ -39,6 +46,24 @@ class StackRows:
     landed: np.ndarray  # (N,) bool: this step's estimate says ground contact
     finite: np.ndarray  # (N,) bool: this step's estimate row is all finite
     remaining: np.ndarray  # (N,) float: this step's battery state of charge (NaN: none)
+    mode: np.ndarray  # (N,) int64: `MODES` index
+    landed_state: np.ndarray  # (N,) int64: MAV_LANDED_STATE
+    home: np.ndarray  # (N, 3) NED
+    yaw: np.ndarray  # (N,) rad: the heading setpoint (NaN: none)
+    yaw_rate: np.ndarray  # (N,) rad/s
+    speed_xy: np.ndarray  # (N,) m/s: the horizontal speed limit of the setpoint
+    goto_speed: np.ndarray  # (N,) m/s: a goto's requested speed (NaN: cruise)
+    takeoff_target: np.ndarray  # (N, 3) NED
+    landing: np.ndarray  # (N,) bool: descending to land (LAND, RTL's or a mission's landing)
+    rtl_phase: np.ndarray  # (N,) int64: `navigator` RTL phase
+    mission_active: np.ndarray  # (N,) bool: MISSION with an active mission (it wants to fly)
+    mission_takeoff: np.ndarray  # (N,) bool: the mission flies its takeoff item
+    offboard: np.ndarray  # (N, O_SIZE)
+    offboard_at: np.ndarray  # (N,) int64 µs: when the last offboard setpoint came (NO_TIME: never)
+    gcs_at: np.ndarray  # (N,) int64 µs: the last ground-station heartbeat (NO_TIME: never)
+    gcs_lost: np.ndarray  # (N,) bool
+    no_yaw: np.ndarray  # (N,) bool: re-allocated without yaw authority (it spins)
+    removed: np.ndarray  # (N, channels) bool: channels of motors taken out of the allocation
     estimate: np.ndarray  # (N, cascade.E_SIZE)
     setpoint: np.ndarray  # (N, cascade.S_SIZE)
     gains: np.ndarray  # (N, cascade.G_SIZE)
@@ -65,6 +90,24 @@ class StackRows:
             landed=np.ones(n, bool),
             finite=np.ones(n, bool),
             remaining=np.full(n, np.nan),
+            mode=np.full(n, POSITION, np.int64),
+            landed_state=np.full(n, ON_GROUND, np.int64),
+            home=np.zeros((n, 3)),
+            yaw=np.full(n, np.nan),
+            yaw_rate=np.zeros(n),
+            speed_xy=np.zeros(n),
+            goto_speed=np.full(n, np.nan),
+            takeoff_target=np.zeros((n, 3)),
+            landing=np.zeros(n, bool),
+            rtl_phase=np.zeros(n, np.int64),
+            mission_active=np.zeros(n, bool),
+            mission_takeoff=np.zeros(n, bool),
+            offboard=np.full((n, O_SIZE), np.nan),
+            offboard_at=np.full(n, NO_TIME, np.int64),
+            gcs_at=np.full(n, NO_TIME, np.int64),
+            gcs_lost=np.zeros(n, bool),
+            no_yaw=np.zeros(n, bool),
+            removed=np.zeros((n, vehicle.channel_count), bool),
             estimate=np.zeros((n, cascade.E_SIZE)),
             setpoint=np.zeros((n, cascade.S_SIZE)),
             gains=np.zeros((n, cascade.G_SIZE)),

@@ -2,18 +2,18 @@
 
 `run_batch(scenario, seeds, overrides) -> list[ScenarioResult]` builds one
 `World(vehicle, count=N, seed=[…])` (the core's batch path: vehicle i draws exactly the noise a
-single run with seed s_i draws), flies all N with `BatchStack` (one `cascade` call per step for
-all rows), applies the scenario's timed events to the whole batch with the scenario runner's own
-fault classes (`sitl.scenario.faults`: they act on every row of the world), and observes every
-step with numpy instead of N Python snapshots. The verdicts and messages come from the runner's
+single run with seed s_i draws), flies all N on the flight stack's engine (`sitl.control.engine.
+StackEngine`, of which `FlightStack` is one row; one `cascade` call per step for all rows),
+applies the scenario's timed events to the whole batch with the scenario runner's own fault
+classes (`sitl.scenario.faults`: they act on every row of the world), and observes every step with numpy instead of N Python snapshots. The verdicts and messages come from the runner's
 own check and metric classes (`sitl.scenario.checks`), filled from the vectorized evidence, so a
 batch row's failure reads exactly as the per-run result's.
 
 What is vectorized (anything else is refused by `check_batchable` with the event or check named;
 `sitl sweep --batch` then runs one seed per run):
 - controller "builtin", estimator "truth";
-- commands arm, disarm, takeoff, goto, hold, land, rtl, set_param at fixed times (`at`); the
-  battery failsafes (critical: RTL, emergency: land) as the stack flies them;
+- commands arm, disarm, takeoff, goto, hold, land, rtl, mission, setpoint (offboard, streamed as
+  the runner streams it), set_param at fixed times (`at`); the stack's failsafes as it flies them;
 - faults motor, actuator, sensor, gps, mag_disturbance, battery; environment wind, gust,
   turbulence — at fixed times, for a duration or the rest of the run (no `when`/`until`); the
   stack's motor failure detection and re-allocation run on every row
@@ -21,9 +21,8 @@ What is vectorized (anything else is refused by `check_batchable` with the event
 - checks altitude/value (any snapshot field), max_tilt, min_agl, lands_near_home, position,
   mode, armed, disarmed, metric, touchdown_speed (not `expect`, whose predicate is per-run Python).
 
-A row that leaves the subset while flying (a lost estimate: see `BatchStack.escape`) and a batch
-that hits an error (e.g. a fault naming a rotor the vehicle does not have) are re-run on the
-per-run path, so the batch never approximates a behaviour it does not implement.
+A batch that hits an error (e.g. a fault naming a rotor the vehicle does not have) is re-run on
+the per-run path, which words the error.
 
 Equivalence (tests/e2e/test_sweep_scenarios.py): physics, sensors and control are bit-identical to
 the per-run path (the same compiled kernels, row-independent; `final_altitude_m`, `min_agl_m`,
@@ -44,10 +43,13 @@ from typing import Any
 
 import numpy as np
 
+from sitl.control.interface import Mode
+from sitl.control.rows import OFFBOARD
 from sitl.model.quaternion import quaternion_to_yaw
+from sitl.scenario.pilots import mission_items, offboard_setpoint
 from sitl.scenario.result import ScenarioResult
 
-SUPPORTED_COMMANDS = ("arm", "disarm", "takeoff", "goto", "hold", "land", "rtl", "set_param")
+SUPPORTED_COMMANDS = ("arm", "disarm", "takeoff", "goto", "hold", "land", "rtl", "mission", "setpoint", "set_param")
 SUPPORTED_FAULTS = ("motor", "actuator", "sensor", "gps", "mag_disturbance", "battery")
 SUPPORTED_ENVIRONMENT = ("wind", "gust", "turbulence")
 SUPPORTED_CHECKS = ("altitude", "value", "max_tilt", "min_agl", "lands_near_home", "position", "mode", "armed",
@@ -310,8 +312,8 @@ class BatchRun:
     """One scenario point, N seeds, stepped together (the runner's step order, `ScenarioRun`)."""
 
     def __init__(self, scenario: Any, seeds: Sequence[int], overrides: dict[str, Any]) -> None:
+        from sitl.control.engine import StackEngine
         from sitl.scenario import faults
-        from sitl.scenario.batch_stack import BatchStack
         from sitl.world import World
 
         check_batchable(scenario)
@@ -329,9 +331,10 @@ class BatchRun:
         self.home_ned = np.array([start[0], start[1], float(w.last_truth.ground_down[0])])
         self.sensor_layer = faults.SensorLayer(w)
         self.battery_shared: dict[str, float] = {"voltage_drop": 0.0}
-        self.stack = BatchStack(w.vehicle, w.environment.home, n, params=spec.params)
+        self.stack = StackEngine(w.vehicle, w.environment.home, n, params=spec.params)
         if np.any(self.home_ned[:2]):
-            self.stack.home[:] = (self.home_ned[0], self.home_ned[1], float(w.state.position[0, 2]))
+            self.stack.set_home(np.array([self.home_ned[0], self.home_ned[1], float(w.state.position[0, 2])]))
+        self.streams: list[tuple[int, Any]] = []  # offboard setpoints streamed (until µs, setpoint), as the runner's
         self.has_battery = w.vehicle.battery is not None
         self.metrics = _Metrics(n)
         self.checks = [_Check(c, n) for c in spec.checks]
@@ -377,7 +380,7 @@ class BatchRun:
             tilt=np.degrees(np.arccos(np.clip(cos_tilt, -1.0, 1.0))),
             yaw=np.degrees(quaternion_to_yaw(q)),
             home_distance=np.hypot(pn - self.home_ned[0], pe - self.home_ned[1]),
-            armed=self.stack.armed.copy(),
+            armed=self.stack.rows.armed.copy(),
             landed=np.asarray(s.landed, dtype=bool).copy(),
             battery=self.soc(),
             voltage=np.asarray(out.battery_voltage, dtype=float) - self.battery_shared["voltage_drop"],
@@ -400,6 +403,11 @@ class BatchRun:
                 self._fire(e)
             else:
                 self._clear(e)
+        for until, sp in list(self.streams):  # the runner's order: after the events
+            if t > until:
+                self.streams.remove((until, sp))
+            else:
+                self.stack.set_offboard_setpoint(sp, t)
 
     def _fire(self, e: Any) -> None:
         from sitl.scenario import faults
@@ -413,16 +421,27 @@ class BatchRun:
             elif e.name == "rtl":
                 st.return_to_launch()
             elif e.name == "arm":
-                st.arm(a.get("force", False))
+                st.arm(None, a.get("force", False))
             elif e.name == "disarm":
-                st.disarm(a.get("force", False))
+                st.disarm(None, a.get("force", False))
             elif e.name == "takeoff":
-                st.takeoff(a.get("altitude"))
+                st.takeoff(None, a.get("altitude"))
             elif e.name == "hold":
                 st.hold()
             elif e.name == "goto":
                 yaw = a.get("yaw_deg")
                 st.goto(self._ned_of(a["position"]), math.radians(yaw) if yaw is not None else None, a.get("speed"))
+            elif e.name == "mission":
+                accepted = np.array([not r for r in st.upload_mission(mission_items(self, a))])
+                if accepted.any() and a.get("start", True):
+                    st.start_mission(accepted)
+            elif e.name == "setpoint":
+                sp = offboard_setpoint(a)
+                self.streams.clear()
+                if not st.set_offboard_setpoint(sp, w.time_us)[0]:
+                    stream_s = float(a.get("stream_s", 0.0))
+                    self.streams.append((w.time_us + round(stream_s * 1e6) if stream_s > 0 else self.end_us + 1, sp))
+                    st.set_mode(Mode.OFFBOARD, st.rows.mode != OFFBOARD)
             elif e.name == "set_param":
                 st.set_param(a["param"], a["value"])
             return
@@ -463,8 +482,12 @@ class BatchRun:
     def run(self) -> None:
         w, st = self.world, self.stack
         while w.time_us < self.end_us:
-            actuators = st.update(w.time_us, w.last_truth, w.sim.state.landed, self.soc(), w.sim.state.rotor_speed)
+            truth = w.last_truth  # a truth estimate: always valid
+            actuators = st.update(w.time_us, truth.position, truth.velocity, truth.attitude, truth.body_rate, True,
+                                  w.sim.state.landed, self.soc(), w.sim.state.rotor_speed)  # fmt: skip
             w.step(actuators=actuators)
+            if st.events:  # the per-run path notes them; the batch's evidence is its own
+                st.events.clear()
             if st.entered_landing.any():  # the runner notes the stack's LAND/RTL mode event after the step
                 self.metrics.landing_started(st.entered_landing, w.time_us)
                 st.entered_landing[:] = False
@@ -490,8 +513,8 @@ class BatchRun:
 def run_batch(scenario: Any, seeds: Sequence[int], overrides: dict[str, Any] | None = None) -> list[ScenarioResult]:
     """N seeds of `scenario` (with `overrides`) as one vectorized batch; results in seed order.
 
-    Raises `BatchUnsupportedError` when the scenario is outside the vectorized subset. Rows that leave
-    it in flight, and the whole batch if it hits an error, are re-run one seed per run."""
+    Raises `BatchUnsupportedError` when the scenario is outside the vectorized subset. The whole
+    batch is re-run one seed per run if it hits an error."""
     from sitl.scenario.sweep import run_one
 
     overrides = dict(overrides or {})
@@ -506,7 +529,4 @@ def run_batch(scenario: Any, seeds: Sequence[int], overrides: dict[str, Any] | N
         run.run()
     except Exception:
         return [run_one(scenario, s, overrides) for s in seeds]  # the per-run path words the error
-    results = run.results(time.perf_counter() - t0)
-    for i in sorted(run.stack.escape_reason):
-        results[i] = run_one(scenario, seeds[i], overrides)
-    return results
+    return run.results(time.perf_counter() - t0)

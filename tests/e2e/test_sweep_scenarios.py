@@ -100,8 +100,7 @@ def test_battery_failsafe_rtl_batches_bit_identical_to_per_run() -> None:
     seeds = [0, 1]
     run = BatchRun(sc, seeds, {})
     run.run()
-    assert run.stack.escape_reason == {}
-    assert run.stack.rtl_phase.tolist() == [3, 3] and not run.stack.armed.any()  # landed at home, disarmed
+    assert run.stack.rows.rtl_phase.tolist() == [3, 3] and not run.stack.rows.armed.any()  # landed at home, disarmed
     batch = run.results(0.0)
     per_run = [sweep.run_one(sc, s, {}) for s in seeds]
     assert all(r.passed for r in per_run)  # it did return (mode rtl) and landed near home
@@ -125,9 +124,9 @@ def test_batch_refuses_what_it_does_not_vectorize() -> None:
     when = Scenario({**base, "events": [*base["events"], {"when": "altitude > 2.5", "command": "hold"}]})
     with pytest.raises(BatchUnsupportedError, match=r"events\.\d+ \(command 'hold'\): a condition"):
         check_batchable(when)
-    mission = {"at": 6.0, "command": "mission", "waypoints": [[1.0, 1.0, -3.0]]}
-    with pytest.raises(BatchUnsupportedError, match=r"events\.\d+ \(command 'mission'\) is not vectorized"):
-        run_batch(Scenario({**base, "events": [*base["events"], mission]}), [0], {})
+    pause = {"at": 6.0, "command": "pause"}
+    with pytest.raises(BatchUnsupportedError, match=r"events\.\d+ \(command 'pause'\) is not vectorized"):
+        run_batch(Scenario({**base, "events": [*base["events"], pause]}), [0], {})
     expect = Scenario({**base, "checks": [{"kind": "expect", "condition": "speed < 9"}]})
     with pytest.raises(BatchUnsupportedError, match=r"checks\.0 \('expect'\)"):
         check_batchable(expect)
@@ -237,7 +236,7 @@ def test_a_motor_failure_batches_bit_identical_to_per_run() -> None:
     check_batchable(sc)
     run = BatchRun(sc, seeds, {})
     run.run()
-    assert run.stack.reallocated.all() and run.stack.no_yaw.all()
+    assert all(a is not None for a in run.stack.reallocations) and run.stack.rows.no_yaw.all()
     assert run.stack.failed == [[0], [0]]
     batch = run.results(0.0)
     per_run = [sweep.run_one(sc, s, {}) for s in seeds]
@@ -247,3 +246,68 @@ def test_a_motor_failure_batches_bit_identical_to_per_run() -> None:
     # without detection (FD_ACT_EN = 0) the flights differ: the comparison above sees the re-allocation
     off = run_batch(sc, seeds[:1], {"params.FD_ACT_EN": 0})
     assert _rows(off) != _rows(batch[:1])
+
+
+MISSION: dict[str, Any] = {
+    "name": "box_mission",
+    "vehicle": "iris",
+    "duration": 40.0,
+    "wind": {"speed": 2.0, "direction_deg": 120.0, "turbulence": "light"},
+    "params": {"RTL_RETURN_ALT": 6.0},
+    "events": [
+        {"at": 0.5, "command": "arm"},
+        {"at": 0.6, "command": "mission", "waypoints": [[0.0, 0.0, -4.0], [8.0, 0.0, -4.0], [8.0, 6.0, -5.0]],
+         "hold_s": 1.0, "speed": 3.0, "end": "rtl"},
+        {"at": 3.0, "fault": "motor", "rotor": 2, "efficiency": 0.9, "duration": 1.0},
+    ],
+    "checks": [
+        {"kind": "mode", "mode": "mission", "from": 0.7, "to": 9.0},
+        {"kind": "mode", "mode": "rtl", "from": 12.0},
+        {"kind": "lands_near_home", "radius_m": 1.0},
+        {"kind": "disarmed", "by": 30.0},
+    ],
+}
+
+
+def test_a_mission_batches_bit_identical_to_per_run() -> None:
+    """A mission (speed item, takeoff, three waypoints with a hold, RTL at the end) in wind, with a
+    weak motor on the way, flies on every batch row and each row equals its per-run flight field
+    for field; the rows really flew it (every waypoint reached, RTL landed them at home)."""
+    sc = Scenario(MISSION)
+    seeds = [0, 1, 2]
+    check_batchable(sc)
+    run = BatchRun(sc, seeds, {})
+    run.run()
+    assert [m.index for m in run.stack.missions] == [5, 5, 5]  # the RTL item (0 speed, 1 takeoff, 2-4 waypoints)
+    assert run.stack.rows.rtl_phase.tolist() == [3, 3, 3] and not run.stack.rows.armed.any()
+    batch = run.results(0.0)
+    per_run = [sweep.run_one(sc, s, {}) for s in seeds]
+    assert all(r.passed for r in per_run), [r.failures for r in per_run]
+    _same(per_run, batch)
+    assert _rows(per_run) == _rows(batch)
+
+
+def test_an_offboard_stream_batches_bit_identical_to_per_run() -> None:
+    """An offboard position setpoint streamed for 4 s (OFFBOARD, then the setpoint-loss failsafe
+    holds), then a velocity setpoint: batch rows equal the per-run flights."""
+    data = {
+        "name": "offboard", "vehicle": "iris", "duration": 16.0,
+        "events": [
+            {"at": 0.5, "command": "arm"},
+            {"at": 0.6, "command": "takeoff", "altitude": 3.0},
+            {"at": 5.0, "command": "setpoint", "position": [3.0, -2.0, -4.0], "yaw_deg": 45.0, "stream_s": 4.0},
+            {"at": 11.0, "command": "setpoint", "velocity": [1.0, 0.0, 0.0], "stream_s": 2.0},
+        ],
+        "checks": [
+            {"kind": "mode", "mode": "offboard", "from": 5.1, "to": 9.0},
+            {"kind": "position", "position": [3.0, -2.0, -4.0], "radius_m": 0.5, "from": 8.5, "to": 9.0},
+            {"kind": "mode", "mode": "hold", "from": 10.3, "to": 10.9},
+        ],
+    }  # fmt: skip
+    sc = Scenario(data)
+    check_batchable(sc)
+    batch = run_batch(sc, [0, 1], {})
+    per_run = [sweep.run_one(sc, s, {}) for s in [0, 1]]
+    assert all(r.passed for r in per_run), [r.failures for r in per_run]
+    _same(per_run, batch)
+    assert _rows(per_run) == _rows(batch)

@@ -164,20 +164,19 @@ def test_takeoff_mission_rtl(vehicle: str) -> None:
 # --- arming, takeoff, parameters -------------------------------------------------------------
 
 
-def test_setpoint_views_match_the_cascade_layout() -> None:
-    """The stack's target, velocity and acceleration are views of the cascade's setpoint row (no
-    copies per step); velocity + acceleration are zeroed as one slice, so they must be adjacent."""
+def test_setpoint_row_is_what_the_cascade_flies() -> None:
+    """The flight tasks write the cascade's setpoint row in place (the target is a view of it, no
+    copies per step), and what the stack reports as its setpoint is that row."""
     from sitl.control import cascade
 
     assert cascade.S_VELOCITY == cascade.S_POSITION + 3 and cascade.S_ACCEL == cascade.S_VELOCITY + 3
     f = Flight()
     st = f.stack
-    for view in (st._target, st._vel, st._acc, st._vel_acc):
-        assert np.shares_memory(view, st._sp)
+    assert np.shares_memory(st.engine.target(0), st.rows.setpoint)
     f.run(0.5)
     assert st.arm().accepted and st.takeoff(3.0).accepted
     f.run(2.0)
-    sp = st._sp[0]
+    sp = st.rows.setpoint[0]
     assert np.array_equal(sp[cascade.S_POSITION : cascade.S_POSITION + 3], st.setpoint().position)
     assert sp[cascade.S_SPEED_UP] == st.p["MPC_TKO_SPEED"] and sp[cascade.S_SPEED_DOWN] == st.p["MPC_Z_VEL_MAX_DN"]
 

@@ -1,0 +1,884 @@
+"""`StackEngine`: the built-in flight stack for N vehicles, one row each — the one implementation
+of the stack's step and requests. `FlightStack` (sitl.control.stack) is its one-vehicle facade
+(`Autopilot`: outcomes, events, estimates); the batch path (`sitl.scenario.batch`) flies N seeds
+on it directly.
+
+Each `update` (every sim step), over all rows (`sitl.control.rows.StackRows`):
+1. failure detector (PX4 FailureDetector: ESC telemetry) → re-allocation (`failure.reallocate`);
+2. the estimate into the rows and the land detector (`land_detector.detect_landing`);
+3. failsafe triggers (`commander.failsafe_triggers`) → their actions (Python, rows that fired);
+4. the mission rows (`mission.Mission`, Python per row: item lists);
+5. `guide_rows`: each armed row's mode writes its setpoint row — hold, takeoff, land
+   (`flight_tasks`), RTL and offboard (`navigator`) — and its yaw/speed/flag columns, and says
+   whether it wants to be airborne and what its landed state is;
+6. `cascade.cascade` once for all rows;
+7. landed-state events and auto-disarm (`commander.auto_disarm`).
+Python decides what happens to the few rows where something happened; the kernels do the
+arithmetic for all. Requests take a row mask and answer per row with a denial text ("" =
+accepted). Time is only ever the sim time passed in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from sitl.control import cascade, commander, failure, navigator
+from sitl.control.commander import KEEP, LANDED, arming_failures, arming_reasons, auto_disarm, failsafe_triggers
+from sitl.control.failure_detector import MotorFailureDetector
+from sitl.control.flight_tasks import (
+    braking_point,
+    descend_blind_row,
+    descend_row,
+    descent_speed,
+    hold_at_row,
+    hold_row,
+    takeoff_done,
+)
+from sitl.control.interface import Event, LandedState, MissionItem, Mode, Setpoint, Severity
+from sitl.control.land_detector import detect_landing, detect_row
+from sitl.control.mission import Mission
+from sitl.control.parameters import ParameterTable
+from sitl.control.rows import (
+    HOLD,
+    IN_AIR,
+    LAND,
+    LANDING,
+    MISSION,
+    MODES,
+    O_ACCEL,
+    O_POSITION,
+    O_VELOCITY,
+    O_YAW,
+    O_YAW_RATE,
+    OFFBOARD,
+    ON_GROUND,
+    POSITION,
+    RTL,
+    TAKEOFF,
+    TAKING_OFF,
+    StackRows,
+)
+from sitl.env.geodesy import Home
+from sitl.model.jit import njit
+from sitl.model.quaternion import yaw_of
+from sitl.model.rotor import command_to_speed
+from sitl.vehicle import Vehicle
+
+CLIMB_MARGIN = 0.3  # m: a target this far above a landed vehicle means "take off"
+
+# the parameters the per-step kernel reads, as one vector (`StackEngine.task_params`)
+TASK_PARAMS = ("MPC_XY_CRUISE", "MPC_TKO_SPEED", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_LAND_ALT1",
+               "MPC_LAND_ALT2", "MPC_LAND_SPEED", "RTL_RETURN_ALT", "NAV_MC_ALT_RAD", "NAV_ACC_RAD",
+               "MPC_XY_VEL_MAX")  # fmt: skip
+(T_CRUISE, T_TKO_SPEED, T_UP, T_DOWN, T_LAND_ALT1, T_LAND_ALT2, T_LAND_SPEED, T_RTL_ALT, T_ALT_RAD, T_ACC_RAD,
+ T_VEL_MAX) = range(len(TASK_PARAMS))  # fmt: skip
+_TASK_INDEX = {name: i for i, name in enumerate(TASK_PARAMS)}
+_FAILSAFE_INDEX = {name: i for i, name in enumerate(commander.FAILSAFE_PARAMS)}
+
+# what `guide_rows` reports per row (bits)
+TAKEOFF_DONE, RTL_LANDING = 1, 2
+
+_S_YAW, _S_YAW_RATE, _S_SPEED_XY = cascade.S_YAW, cascade.S_YAW_RATE, cascade.S_SPEED_XY
+_S_SPEED_UP, _S_SPEED_DOWN, _S_FLAGS = cascade.S_SPEED_UP, cascade.S_SPEED_DOWN, cascade.S_FLAGS
+_FLAG_IDLE, _FLAG_GROUNDED = cascade.FLAG_IDLE, cascade.FLAG_GROUNDED
+_SHAPE3, _SHAPE4, _FLOAT = (3,), (4,), np.dtype(np.float64)
+
+
+@njit
+def load_estimates(
+    est: np.ndarray, position: np.ndarray, velocity: np.ndarray, attitude: np.ndarray, rate: np.ndarray,
+    finite: np.ndarray,
+) -> None:  # fmt: skip
+    """The estimate into the cascade's estimate rows (columns `cascade.E_*`) and whether each row
+    is all finite."""
+    for i in range(est.shape[0]):
+        for k in range(3):
+            est[i, k] = position[i, k]
+            est[i, 3 + k] = velocity[i, k]
+            est[i, 10 + k] = rate[i, k]
+        for k in range(4):
+            est[i, 6 + k] = attitude[i, k]
+        ok = True
+        for k in range(est.shape[1]):
+            if not math.isfinite(est[i, k]):
+                ok = False
+                break
+        finite[i] = ok
+
+
+@njit
+def load_estimate_row(
+    est: np.ndarray, finite: np.ndarray, valid: np.ndarray, landed: np.ndarray, remaining: np.ndarray,
+    armed: np.ndarray, on_ground: np.ndarray, ground_since: np.ndarray, taken_off: np.ndarray,
+    position: np.ndarray, velocity: np.ndarray, attitude: np.ndarray, rate: np.ndarray,
+    is_valid: bool, is_landed: bool, soc: float, now: int,
+) -> None:  # fmt: skip
+    """Row 0 of a one-row engine: `load_estimates` and `land_detector.detect_row` from (3,) and
+    (4,) arrays, and this step's `valid`/`landed`/`remaining` (one call, not four copies and two)."""
+    for k in range(3):
+        est[0, k] = position[k]
+        est[0, 3 + k] = velocity[k]
+        est[0, 10 + k] = rate[k]
+    for k in range(4):
+        est[0, 6 + k] = attitude[k]
+    ok = True
+    for k in range(est.shape[1]):
+        if not math.isfinite(est[0, k]):
+            ok = False
+            break
+    finite[0] = ok
+    valid[0] = is_valid
+    landed[0] = is_landed
+    remaining[0] = soc
+    on_ground[0], ground_since[0], taken_off[0] = detect_row(
+        est[0, 3], est[0, 4], est[0, 5], is_valid, is_landed, ok, armed[0], on_ground[0], ground_since[0],
+        taken_off[0], now,
+    )  # fmt: skip
+
+
+@njit
+def guide_rows(
+    mode: np.ndarray,
+    armed: np.ndarray,
+    valid: np.ndarray,
+    finite: np.ndarray,
+    on_ground: np.ndarray,
+    est: np.ndarray,
+    sp: np.ndarray,
+    home: np.ndarray,
+    takeoff_target: np.ndarray,
+    yaw: np.ndarray,
+    yaw_rate: np.ndarray,
+    speed_xy: np.ndarray,
+    goto_speed: np.ndarray,
+    landing: np.ndarray,
+    rtl_phase: np.ndarray,
+    offboard: np.ndarray,
+    mission_active: np.ndarray,
+    mission_takeoff: np.ndarray,
+    no_yaw: np.ndarray,
+    tp: np.ndarray,
+    events: np.ndarray,
+    landed_state: np.ndarray,
+) -> bool:
+    """Every armed row's guidance for its mode (MISSION rows are written by their `Mission`
+    before), then its setpoint scalars (yaw, yaw rate, speed limits, flags) and the landed state
+    it is in (`landed_state`, MAV_LANDED_STATE); `events[i]` gets `TAKEOFF_DONE` (the row
+    switched to HOLD) and `RTL_LANDING` bits. Disarmed rows: flag IDLE only. Returns whether any
+    row has an event."""
+    cruise = tp[T_CRUISE]
+    any_event = False
+    for i in range(mode.shape[0]):
+        events[i] = 0
+        s = sp[i]
+        if not armed[i]:
+            s[_S_FLAGS] = _FLAG_IDLE
+            continue
+        e = est[i]
+        m = mode[i]
+        if m in (POSITION, HOLD):
+            hold_row(s)
+            yaw_rate[i] = 0.0
+            speed_xy[i] = cruise if math.isnan(goto_speed[i]) else goto_speed[i]
+        elif m == TAKEOFF:
+            tz = takeoff_target[i, 2]
+            hold_at_row(s, takeoff_target[i, 0], takeoff_target[i, 1], tz)
+            yaw_rate[i] = 0.0
+            speed_xy[i] = cruise
+            if takeoff_done(e[2], tz):
+                events[i] |= TAKEOFF_DONE
+                mode[i] = m = HOLD
+                landing[i] = False
+        elif m == LAND:
+            landing[i] = True
+            down = descent_speed(home[i, 2] - e[2], tp[T_LAND_ALT1], tp[T_LAND_ALT2], tp[T_DOWN], tp[T_LAND_SPEED])
+            if not valid[i]:
+                descend_blind_row(s, e, down)
+            else:
+                descend_row(s, s[0], s[1], down)
+            yaw_rate[i] = 0.0
+            speed_xy[i] = cruise
+        elif m == RTL:
+            before = rtl_phase[i]
+            if before != navigator.NONE:
+                phase = navigator.rtl_row(before, e, home[i], s, tp[T_RTL_ALT], tp[T_ALT_RAD], tp[T_ACC_RAD],
+                                          tp[T_LAND_ALT1], tp[T_LAND_ALT2], tp[T_DOWN], tp[T_LAND_SPEED])  # fmt: skip
+                rtl_phase[i] = phase
+                yaw_rate[i] = 0.0
+                speed_xy[i] = cruise
+                if phase == navigator.LAND:
+                    if before != navigator.LAND:
+                        events[i] |= RTL_LANDING
+                    landing[i] = True
+        elif m == OFFBOARD:
+            speed_xy[i] = tp[T_VEL_MAX]
+            yaw[i], yaw_rate[i] = navigator.offboard_row(offboard[i], e, s, yaw[i], yaw_rate[i])
+        if events[i] != 0:
+            any_event = True
+        # does the row want to be airborne? (else a landed row idles on the ground)
+        tz = s[2]
+        if landing[i]:
+            wants_air = False
+        elif m == TAKEOFF:
+            wants_air = True
+        elif m == MISSION:
+            wants_air = mission_active[i]
+        elif math.isfinite(tz):
+            wants_air = tz < e[2] - CLIMB_MARGIN
+        else:
+            wants_air = s[5] < -0.1
+        flags = 0
+        if on_ground[i]:
+            flags = _FLAG_GROUNDED if wants_air else _FLAG_IDLE
+        if not finite[i]:
+            flags = _FLAG_IDLE
+        if no_yaw[i]:  # re-allocated without yaw (it spins): no heading to chase, no yaw error to wrap
+            s[_S_YAW] = math.nan
+            s[_S_YAW_RATE] = 0.0
+        else:
+            s[_S_YAW] = yaw[i]
+            s[_S_YAW_RATE] = yaw_rate[i]
+        s[_S_SPEED_XY] = speed_xy[i]
+        s[_S_SPEED_UP] = tp[T_TKO_SPEED] if m == TAKEOFF else tp[T_UP]
+        s[_S_SPEED_DOWN] = tp[T_DOWN]
+        s[_S_FLAGS] = flags
+        if on_ground[i]:
+            landed_state[i] = TAKING_OFF if wants_air else ON_GROUND
+        elif m == TAKEOFF or (m == MISSION and mission_takeoff[i]):
+            landed_state[i] = TAKING_OFF
+        elif landing[i]:
+            landed_state[i] = LANDING
+        else:
+            landed_state[i] = IN_AIR
+    return any_event
+
+
+def hover_command_thrust(vehicle: Vehicle, u: float) -> float:
+    """Rotor thrust (N) at command u through the vehicle's command curve."""
+    omega = command_to_speed(u, *vehicle.curve)
+    return vehicle.rotor.thrust_coefficient * omega * omega
+
+
+def _finite_vector(v: object, n: int = 3) -> bool:
+    a = np.asarray(v, dtype=float)
+    return a.shape == (n,) and bool(np.all(np.isfinite(a)))
+
+
+Rows = np.ndarray | slice | Sequence[int] | int
+
+
+def _indices(mask: np.ndarray) -> list[int]:
+    """The rows where `mask` is set, as Python ints."""
+    return [int(i) for i in np.flatnonzero(mask)]
+
+
+class StackEngine:
+    """N built-in flight stacks of one vehicle and one parameter set, one row each.
+
+    `StackEngine(vehicle, home, count, params={"MIS_TAKEOFF_ALT": 5.0})`: `home` is the NED origin
+    (geodetic items convert about it) and every row's initial home position (NED 0)."""
+
+    def __init__(self, vehicle: Vehicle, home: Home, count: int = 1, *, params: dict[str, float] | None = None) -> None:
+        n = self.count = int(count)
+        self.vehicle = vehicle
+        self.origin = home
+        self.rows = rows = StackRows.for_vehicle(vehicle, n)
+        self.est, self.sp = rows.estimate, rows.setpoint
+        self.base_rotors = rows.rotors.copy()
+        self.base_force_max = float(rows.vehicle[0, cascade.V_FORCE_MAX])
+        self._hover_u = float(np.mean(vehicle.hover_commands()))
+        self.task_params = np.zeros(len(TASK_PARAMS))
+        self.failsafe_params = np.zeros(len(commander.FAILSAFE_PARAMS))
+        self.params = ParameterTable()
+        self.params.set("MPC_THR_HOVER", round(self._hover_u, 4))
+        for name, value in (params or {}).items():
+            outcome = self.params.set(name, value)
+            if not outcome.accepted:
+                raise ValueError(outcome.reason)
+        self.params.bind(self._apply)
+        self.p = self.params.values  # name → value, read by the Python decisions
+        rows.speed_xy[:] = self.p["MPC_XY_CRUISE"]
+        self.now = 0
+        self.last_update: int | None = None
+        self.have_estimate = False
+        self.events: list[tuple[int, Event]] = []  # (row, event), oldest first
+        self.entered_landing = np.zeros(n, bool)  # switched to LAND or RTL since the caller last cleared it
+        self.missions = [Mission(self, i) for i in range(n)]
+        # motor failure (ESC telemetry → detector → re-allocation; sitl.control.failure)
+        self.detector = MotorFailureDetector(vehicle, n)
+        self.channels = [r.channel for r in vehicle.mixer.rotors]
+        self.failed: list[list[int]] = [[] for _ in range(n)]  # rotors flagged per row this flight
+        self.reallocations: list[failure.Reallocation | None] = [None] * n
+        self.any_reallocated = False
+        self.sent = np.zeros((n, vehicle.channel_count))  # the commands last returned
+        self._zeros = np.zeros((n, vehicle.channel_count))
+        self._watching = np.zeros(n, bool)  # the detector's rows when FD_ACT_EN is off: none
+        self._codes = np.zeros(n, np.int64)
+        self._triggers = np.zeros(n, np.int64)
+        self._task_events = np.zeros(n, np.int64)
+        self._landed_next = np.full(n, ON_GROUND, np.int64)
+        self._all = np.ones(n, bool)
+
+    # --- parameters --------------------------------------------------------------------------
+    def _apply(self, name: str, value: float) -> None:
+        spec = self.params.spec(name)
+        if spec.column >= 0:
+            self.rows.gains[:, spec.column] = value * spec.scale
+        elif name == "MPC_THR_HOVER":
+            # a hover command other than the vehicle's own means the controller assumes another
+            # mass (as a mis-set PX4 MPC_THR_HOVER would); the Z integrator then makes up for it
+            scale = hover_command_thrust(self.vehicle, value) / hover_command_thrust(self.vehicle, self._hover_u)
+            self.rows.vehicle[:, cascade.V_MASS] = self.vehicle.mass * scale
+        k = _TASK_INDEX.get(name, -1)
+        if k >= 0:
+            self.task_params[k] = value
+        k = _FAILSAFE_INDEX.get(name, -1)
+        if k >= 0:
+            self.failsafe_params[k] = value
+
+    def set_param(self, name: str, value: float) -> str:
+        outcome = self.params.set(name, value)
+        return "" if outcome.accepted else outcome.reason
+
+    # --- small helpers -------------------------------------------------------------------------
+    def mask(self, rows: Rows | None) -> np.ndarray:
+        """A bool mask of `rows` (None: all; a mask, indices or a slice)."""
+        if rows is None:
+            return self._all.copy()
+        m = np.zeros(self.count, bool)
+        m[rows] = True
+        return m
+
+    def emit(self, row: int, kind: str, text: str, severity: Severity = Severity.INFO, seq: int | None = None) -> None:
+        self.events.append((row, Event(self.now, kind, text, severity, seq)))
+
+    def mode_of(self, row: int) -> Mode:
+        return MODES[self.rows.mode[row]]
+
+    def mode_names(self) -> list[str]:
+        return [MODES[m].value for m in self.rows.mode]
+
+    def position_ok(self, row: int) -> bool:
+        """The row's estimate is valid with a finite position and velocity."""
+        r = self.rows
+        return self.have_estimate and bool(r.valid[row]) and bool(np.isfinite(self.est[row, 0:6]).all())
+
+    def offboard_fresh(self, row: int) -> bool:
+        return commander.offboard_fresh(int(self.rows.offboard_at[row]), self.now, self.p["COM_OF_LOSS_T"] * 1e6)
+
+    def current_yaw(self, row: int) -> float:
+        w, x, y, z = (float(a) for a in self.est[row, 6:10])
+        return yaw_of(w, x, y, z)
+
+    def target(self, row: int) -> np.ndarray:
+        """The row's position target (a view of its setpoint row)."""
+        return self.sp[row, cascade.S_POSITION : cascade.S_POSITION + 3]
+
+    def braking_point(self, row: int) -> np.ndarray:
+        """`flight_tasks.braking_point` of the row's estimate (its target as it is without one)."""
+        if not self.have_estimate:
+            return self.target(row).copy()
+        e = self.est[row]
+        point = braking_point(e[0:3], e[3:6], self.p["MPC_ACC_HOR"], self.p["MPC_ACC_DOWN_MAX"])
+        return self.target(row).copy() if point is None else point
+
+    def descent_speed(self, row: int, down: float) -> float:
+        """The land speed profile at NED `down`, relative to the row's home."""
+        tp = self.task_params
+        return descent_speed(float(self.rows.home[row, 2]) - down, tp[T_LAND_ALT1], tp[T_LAND_ALT2], tp[T_DOWN],
+                             tp[T_LAND_SPEED])  # fmt: skip
+
+    def hold_at(self, row: int, target: Sequence[float] | np.ndarray, speed: float | None = None) -> None:
+        """Hold at `target` (NED) with the horizontal speed limit `speed` (None: cruise)."""
+        hold_at_row(self.sp[row], float(target[0]), float(target[1]), float(target[2]))
+        self.rows.yaw_rate[row] = 0.0
+        self.rows.speed_xy[row] = speed if speed is not None else self.p["MPC_XY_CRUISE"]
+
+    def descend_at(self, row: int, north: float, east: float, down: float) -> None:
+        """Land at (north, east) on the land speed profile from the height `down`."""
+        descend_row(self.sp[row], north, east, self.descent_speed(row, down))
+        self.rows.yaw_rate[row] = 0.0
+        self.rows.speed_xy[row] = self.p["MPC_XY_CRUISE"]
+
+    def switch(self, row: int, mode: int) -> None:
+        """Enter `mode` (a `MODES` index): a running mission pauses, landing stops outside
+        LAND/RTL/MISSION; a change is an event."""
+        r = self.rows
+        mission = self.missions[row]
+        if mode != MISSION and mission.state_is_active:
+            mission.pause()
+        if mode not in (LAND, RTL, MISSION):
+            r.landing[row] = False
+        if mode != r.mode[row]:
+            r.mode[row] = mode
+            if mode in (LAND, RTL):
+                self.entered_landing[row] = True
+            self.emit(row, "mode", f"Mode: {MODES[mode].value}")
+
+    def enter_hold(self, row: int, text: str, severity: Severity = Severity.INFO) -> None:
+        self.target(row)[:] = self.braking_point(row)
+        self.rows.goto_speed[row] = math.nan
+        self.emit(row, "text", text, severity)
+        self.switch(row, HOLD)
+
+    def set_landed_state(self, row: int, state: int) -> None:
+        if state != self.rows.landed_state[row]:
+            self.rows.landed_state[row] = state
+            self.emit(row, "landed_state", f"Landed state: {LandedState(state).name.lower()}")
+
+    # --- requests: a row mask in, a denial text per row out ("" = accepted) ---------------------
+    def prearm_failures(self, row: int) -> list[str]:
+        if not self.have_estimate:
+            return ["Arming denied: no estimate yet"]
+        r = self.rows
+        arming_failures(r.estimate[row : row + 1], r.valid[row : row + 1], r.landed[row : row + 1],
+                        r.remaining[row : row + 1], self.p["COM_ARM_WO_GPS"] >= 1, self.p["BAT_CRIT_THR"],
+                        self._codes[row : row + 1])  # fmt: skip
+        failures = arming_reasons(int(self._codes[row]))
+        mode = r.mode[row]
+        if mode == MISSION and not self.missions[row].flyable:
+            failures.append("Arming denied: no valid mission")
+        if mode == OFFBOARD and not self.offboard_fresh(row):
+            failures.append("Arming denied: no offboard setpoints")
+        return failures
+
+    def arm(self, rows: Rows | None = None, force: bool = False) -> list[str]:
+        out = [""] * self.count
+        r = self.rows
+        for i in _indices(self.mask(rows) & ~r.armed):
+            if not force:
+                failures = self.prearm_failures(i)
+                if failures:
+                    out[i] = failures[0]
+                    continue
+            r.armed[i] = True
+            r.armed_at[i] = self.now
+            r.taken_off[i] = False
+            r.landing[i] = False
+            r.state[i] = 0.0
+            r.battery_level[i] = 0
+            self._restore_allocation(i)
+            if self.have_estimate:
+                r.yaw[i] = self.current_yaw(i)
+                if r.mode[i] in (POSITION, HOLD):
+                    self.target(i)[:] = self.est[i, 0:3]
+            if r.mode[i] == MISSION:
+                self.missions[i].begin()
+            self.emit(i, "armed", "Armed by " + ("force" if force else "request"))
+        return out
+
+    def disarm(self, rows: Rows | None = None, force: bool = False) -> list[str]:
+        out = [""] * self.count
+        r = self.rows
+        for i in _indices(self.mask(rows) & r.armed):
+            if not force and not r.on_ground[i]:
+                out[i] = "Disarming denied: not landed"
+                continue
+            self.disarm_row(i, "Disarmed by request")
+        return out
+
+    def disarm_row(self, row: int, text: str) -> None:
+        r = self.rows
+        r.armed[row] = False
+        r.landing[row] = False
+        r.state[row] = 0.0
+        self.emit(row, "disarmed", text)
+        self.set_landed_state(row, ON_GROUND if r.on_ground[row] else IN_AIR)
+
+    def set_mode(self, mode: Mode, rows: Rows | None = None) -> list[str]:
+        mode = Mode(mode)
+        if mode == Mode.TAKEOFF:
+            return self.takeoff(rows)
+        if mode == Mode.MISSION:
+            return self.start_mission(rows)
+        if mode == Mode.RTL:
+            return self.return_to_launch(rows)
+        if mode == Mode.LAND:
+            return self.land(rows)
+        out = [""] * self.count
+        code = MODES.index(mode)
+        for i in _indices(self.mask(rows)):
+            if mode == Mode.OFFBOARD:
+                if not self.offboard_fresh(i):
+                    out[i] = "Offboard denied: no setpoints streaming"
+                    continue
+                self.switch(i, OFFBOARD)
+                continue
+            if not self.position_ok(i):
+                out[i] = f"{mode.value} denied: no valid position estimate"
+                continue
+            self.target(i)[:] = self.braking_point(i)
+            self.rows.goto_speed[i] = math.nan
+            self.switch(i, code)
+        return out
+
+    def hold(self, rows: Rows | None = None) -> list[str]:
+        return self.set_mode(Mode.HOLD, rows)
+
+    def takeoff(self, rows: Rows | None = None, altitude_m: float | None = None) -> list[str]:
+        if altitude_m is not None and not (math.isfinite(altitude_m) and altitude_m > 0.0):
+            return ["Takeoff denied: altitude must be positive"] * self.count
+        out = [""] * self.count
+        r = self.rows
+        alt = self.p["MIS_TAKEOFF_ALT"] if altitude_m is None else float(altitude_m)
+        for i in _indices(self.mask(rows)):
+            if not r.armed[i]:
+                out[i] = "Takeoff denied: vehicle not armed"
+                continue
+            if not self.position_ok(i):
+                out[i] = "Takeoff denied: no valid position estimate"
+                continue
+            p = self.est[i, 0:3]
+            ground = float(p[2]) if r.on_ground[i] else float(r.home[i, 2])
+            r.takeoff_target[i] = (float(p[0]), float(p[1]), ground - alt)
+            self.target(i)[:] = r.takeoff_target[i]
+            self.switch(i, TAKEOFF)
+        return out
+
+    def land(self, rows: Rows | None = None) -> list[str]:
+        if not self.have_estimate:
+            return ["Land denied: no estimate"] * self.count
+        for i in _indices(self.mask(rows)):
+            self.target(i)[:] = self.braking_point(i)
+            self.rows.landing[i] = True
+            self.switch(i, LAND)
+        return [""] * self.count
+
+    def return_to_launch(self, rows: Rows | None = None) -> list[str]:
+        out = [""] * self.count
+        r = self.rows
+        for i in _indices(self.mask(rows)):
+            if not self.position_ok(i):
+                out[i] = "RTL denied: no valid position estimate"
+                continue
+            r.rtl_phase[i] = navigator.CLIMB
+            r.landing[i] = False
+            self.target(i)[:] = self.braking_point(i)
+            self.switch(i, RTL)
+        return out
+
+    def goto(
+        self, position: np.ndarray, yaw: float | None = None, speed: float | None = None, rows: Rows | None = None
+    ) -> list[str]:
+        """Fly to `position` ((3,) for every row or (N, 3)) and hold there."""
+        pos = np.asarray(position, dtype=float)
+        if pos.shape != (3,) and pos.shape != (self.count, 3):
+            return ["Goto denied: position not finite"] * self.count
+        pos = np.broadcast_to(pos, (self.count, 3))
+        if yaw is not None and not math.isfinite(yaw):
+            return ["Goto denied: yaw not finite"] * self.count
+        if speed is not None and not math.isfinite(speed):
+            return ["Goto denied: speed not finite"] * self.count
+        out = [""] * self.count
+        r = self.rows
+        for i in _indices(self.mask(rows)):
+            if not np.isfinite(pos[i]).all():
+                out[i] = "Goto denied: position not finite"
+            elif not r.armed[i]:
+                out[i] = "Goto denied: vehicle not armed"
+            elif not self.position_ok(i):
+                out[i] = "Goto denied: no valid position estimate"
+            else:
+                self.target(i)[:] = pos[i]
+                if yaw is not None:
+                    r.yaw[i] = float(yaw)
+                r.goto_speed[i] = float(speed) if speed is not None and speed > 0.0 else math.nan
+                self.switch(i, HOLD)
+        return out
+
+    def set_home(self, position: np.ndarray | None = None, rows: Rows | None = None) -> list[str]:
+        out = [""] * self.count
+        for i in _indices(self.mask(rows)):
+            if position is None:
+                if not self.have_estimate:
+                    out[i] = "Set home denied: no estimate"
+                    continue
+                point = self.est[i, 0:3].copy()
+            else:
+                point = np.asarray(position, dtype=float)
+            if not _finite_vector(point):
+                out[i] = "Set home denied: position not finite"
+                continue
+            self.rows.home[i] = point
+            self.emit(i, "text", "Home position set")
+        return out
+
+    def upload_mission(self, items: list[MissionItem], rows: Rows | None = None) -> list[str]:
+        return [self.missions[i].upload(items) if m else "" for i, m in enumerate(self.mask(rows))]
+
+    def clear_mission(self, rows: Rows | None = None) -> list[str]:
+        for i in np.flatnonzero(self.mask(rows)):
+            self.missions[int(i)].clear()
+        return [""] * self.count
+
+    def start_mission(self, rows: Rows | None = None, first: int | None = None) -> list[str]:
+        return [self.missions[i].start(first) if m else "" for i, m in enumerate(self.mask(rows))]
+
+    def set_mission_current(self, seq: int, rows: Rows | None = None) -> list[str]:
+        return [self.missions[i].set_current(seq) if m else "" for i, m in enumerate(self.mask(rows))]
+
+    def set_offboard_setpoint(self, setpoint: Setpoint, time_us: int, rows: Rows | None = None) -> list[str]:
+        for name in ("position", "velocity", "acceleration"):
+            v = getattr(setpoint, name)
+            if v is not None and not _finite_vector(v):
+                return [f"Setpoint refused: {name} not finite"] * self.count
+        for name in ("yaw", "yaw_rate"):
+            v = getattr(setpoint, name)
+            if v is not None and not math.isfinite(v):
+                return [f"Setpoint refused: {name} not finite"] * self.count
+        o = np.full(self.rows.offboard.shape[1], math.nan)
+        for column, value in ((O_POSITION, setpoint.position), (O_VELOCITY, setpoint.velocity),
+                              (O_ACCEL, setpoint.acceleration)):  # fmt: skip
+            if value is not None:
+                o[column : column + 3] = np.asarray(value, dtype=float)
+        if setpoint.yaw is not None:
+            o[O_YAW] = setpoint.yaw
+        if setpoint.yaw_rate is not None:
+            o[O_YAW_RATE] = setpoint.yaw_rate
+        m = self.mask(rows)
+        self.rows.offboard[m] = o
+        self.rows.offboard_at[m] = int(time_us)
+        return [""] * self.count
+
+    def gcs_heartbeat(self, time_us: int, rows: Rows | None = None) -> None:
+        r = self.rows
+        m = self.mask(rows)
+        r.gcs_at[m] = int(time_us)
+        for i in np.flatnonzero(m & r.gcs_lost):
+            r.gcs_lost[i] = False
+            self.emit(int(i), "text", "Connection to ground station regained", Severity.INFO)
+
+    # --- the step ----------------------------------------------------------------------------
+    def update(
+        self,
+        time_us: int,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        attitude: np.ndarray,
+        body_rate: np.ndarray,
+        valid: np.ndarray | bool,
+        landed: np.ndarray | bool,
+        remaining: np.ndarray | float,
+        motor_speeds: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Actuator commands (N, channels) in [0, 1] for this step, from each row's estimate
+        ((N, 3) position, velocity, body rate; (N, 4) attitude; `valid`: position aiding;
+        `landed`: ground contact), battery state of charge (NaN: none) and ESC telemetry (N, rotors)
+        rad/s measured now, after the world ran the last commands (None: no motor failure
+        detection)."""
+        dt = self._begin(time_us, motor_speeds)
+        r = self.rows
+        r.valid[:] = valid
+        r.landed[:] = landed
+        r.remaining[:] = remaining
+        load_estimates(self.est, position, velocity, attitude, body_rate, r.finite)
+        detect_landing(self.est, r.valid, r.landed, r.finite, r.armed, r.on_ground, r.ground_since, r.taken_off,
+                       self.now)  # fmt: skip
+        out = self._step(dt)
+        self.sent[:] = out
+        return out
+
+    def update_row(
+        self,
+        time_us: int,
+        position: np.ndarray,
+        velocity: np.ndarray,
+        attitude: np.ndarray,
+        body_rate: np.ndarray,
+        valid: bool,
+        landed: bool,
+        remaining: float,
+        motor_speeds: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """`update` of a one-row engine from one estimate ((3,) and (4,) arrays; `motor_speeds`
+        (1, rotors)): the one-vehicle facade's step, with one kernel call for the estimate and
+        the land detector instead of (1, k) reshapes and two calls."""
+        dt = self._begin(time_us, motor_speeds)
+        r = self.rows
+        if not (type(position) is type(velocity) is type(attitude) is type(body_rate) is np.ndarray
+                and position.shape == velocity.shape == body_rate.shape == _SHAPE3 and attitude.shape == _SHAPE4
+                and position.dtype == velocity.dtype == attitude.dtype == body_rate.dtype == _FLOAT):  # fmt: skip
+            # lists, float32, …: numpy's way (a wrong size raises here, never reaches the kernel)
+            position, velocity, body_rate = (np.asarray(a, dtype=float).reshape(3) for a in
+                                             (position, velocity, body_rate))  # fmt: skip
+            attitude = np.asarray(attitude, dtype=float).reshape(4)
+        load_estimate_row(self.est, r.finite, r.valid, r.landed, r.remaining, r.armed, r.on_ground, r.ground_since,
+                          r.taken_off, position, velocity, attitude, body_rate, bool(valid), bool(landed),
+                          float(remaining), self.now)  # fmt: skip
+        out = self._step(dt)
+        self.sent[:] = out
+        return out
+
+    def _begin(self, time_us: int, motor_speeds: np.ndarray | None) -> float:
+        """The step's time and dt; the failure detector on the ESC telemetry."""
+        dt = 0.004 if self.last_update is None else (time_us - self.last_update) * 1e-6
+        if dt < 1e-4:  # min(max(dt, 1e-4), 0.05) without the calls
+            dt = 1e-4
+        if dt > 0.05:
+            dt = 0.05
+        self.last_update = self.now = int(time_us)
+        self.have_estimate = True
+        if motor_speeds is not None:
+            self._check_motors(dt, motor_speeds)
+        return dt
+
+    def _step(self, dt: float) -> np.ndarray:
+        """Steps 3-7 of the module docstring, on the estimate rows as loaded."""
+        r, p, now = self.rows, self.p, self.now
+        single = self.count == 1
+        if failsafe_triggers(r.armed, r.on_ground, r.valid, r.finite, r.mode, LAND, OFFBOARD, r.remaining,
+                             r.battery_level, r.gcs_at, r.gcs_lost, r.offboard_at, self.failsafe_params, now,
+                             self._triggers):  # fmt: skip
+            for i in np.flatnonzero(self._triggers):
+                self._failsafe(int(i), int(self._triggers[i]))
+        armed = r.armed
+        if single:
+            if not armed[0]:
+                self.set_landed_state(0, ON_GROUND if r.on_ground[0] else IN_AIR)
+                r.state.fill(0.0)
+                return self._zeros.copy()
+            if r.mode[0] == MISSION:
+                self.missions[0].guide()
+        else:
+            for i in np.flatnonzero(~armed & (r.landed_state != np.where(r.on_ground, ON_GROUND, IN_AIR))):
+                self.set_landed_state(int(i), ON_GROUND if r.on_ground[i] else IN_AIR)
+            if not armed.any():
+                r.state.fill(0.0)
+                return self._zeros.copy()
+            for i in np.flatnonzero(armed & (r.mode == MISSION)):
+                self.missions[int(i)].guide()
+        if guide_rows(r.mode, armed, r.valid, r.finite, r.on_ground, self.est, self.sp, r.home, r.takeoff_target,
+                      r.yaw, r.yaw_rate, r.speed_xy, r.goto_speed, r.landing, r.rtl_phase, r.offboard,
+                      r.mission_active, r.mission_takeoff, r.no_yaw, self.task_params, self._task_events,
+                      self._landed_next):  # fmt: skip
+            for i in np.flatnonzero(self._task_events):
+                self._task_event(int(i), int(self._task_events[i]))
+        cascade.cascade(self.est, self.sp, r.gains, r.vehicle, r.rotors, r.state, dt, r.actuators, r.diagnostics)
+        if self.any_reallocated:
+            r.actuators[r.removed] = 0.0
+        if single:
+            if self._landed_next[0] != r.landed_state[0]:
+                self.set_landed_state(0, int(self._landed_next[0]))
+            grounded = r.on_ground[0]
+        else:
+            for i in np.flatnonzero(armed & (self._landed_next != r.landed_state)):
+                self.set_landed_state(int(i), int(self._landed_next[i]))
+            grounded = r.on_ground.any()
+        if grounded and auto_disarm(r.armed, r.on_ground, r.taken_off, r.ground_since, r.armed_at, now,
+                                    p["COM_DISARM_LAND"], p["COM_DISARM_PRFLT"], self._codes):  # fmt: skip
+            for i in np.flatnonzero(self._codes != KEEP):
+                self._auto_disarm(int(i), int(self._codes[i]))
+        if single:
+            return r.actuators.copy() if armed[0] else self._zeros.copy()
+        out = r.actuators.copy()
+        out[~armed] = 0.0
+        return out
+
+    # --- what Python decides for the rows where something happened ------------------------------
+    def _failsafe(self, row: int, bits: int) -> None:
+        """PX4 commander's failsafe actions for the triggers of one row (`commander.failsafe_triggers`)."""
+        r, p = self.rows, self.p
+        flying = not r.on_ground[row]
+        if bits & commander.ESTIMATE_LOST:
+            self.emit(row, "text", "Failsafe: position estimate lost, landing", Severity.CRITICAL)
+            self.land(row)
+        if bits & commander.BATTERY_ROSE:
+            level, soc = int(r.battery_level[row]), float(r.remaining[row])
+            if level == 1:
+                self.emit(row, "text", f"Low battery level ({soc:.0%}): return advised", Severity.WARNING)
+            elif level == 2:
+                self.emit(row, "text", f"Critical battery level ({soc:.0%}): returning", Severity.CRITICAL)
+                if flying and r.mode[row] not in (RTL, LAND):
+                    self.return_to_launch(row)
+            else:
+                self.emit(row, "text", f"Emergency battery level ({soc:.0%}): landing", Severity.EMERGENCY)
+                if flying and r.mode[row] != LAND:
+                    self.land(row)
+        if bits & commander.LINK_LOST:
+            r.gcs_lost[row] = True
+            action = int(p["NAV_DLL_ACT"])
+            self.emit(row, "text", "Connection to ground station lost", Severity.CRITICAL)
+            if flying and action > 0 and r.mode[row] not in (RTL, LAND):
+                if action == 1:
+                    self.enter_hold(row, "Failsafe: link lost, holding")
+                elif action == 2:
+                    self.emit(row, "text", "Failsafe: link lost, returning", Severity.CRITICAL)
+                    self.return_to_launch(row)
+                else:
+                    self.emit(row, "text", "Failsafe: link lost, landing", Severity.CRITICAL)
+                    self.land(row)
+        if bits & commander.OFFBOARD_LOST and r.mode[row] == OFFBOARD:
+            self.enter_hold(row, "Offboard setpoints lost: hold", Severity.WARNING)
+
+    def _task_event(self, row: int, bits: int) -> None:
+        if bits & TAKEOFF_DONE:  # `guide_rows` switched the row to HOLD already
+            self.emit(row, "text", "Takeoff complete")
+            self.emit(row, "mode", f"Mode: {Mode.HOLD.value}")
+        if bits & RTL_LANDING:
+            self.emit(row, "text", "RTL: landing at home")
+
+    def _auto_disarm(self, row: int, reason: int) -> None:
+        if reason == LANDED:
+            self.disarm_row(row, "Landed: auto-disarmed")
+            self.missions[row].landed()
+        else:
+            self.disarm_row(row, "No takeoff: auto-disarmed")
+
+    # --- motor failure ---------------------------------------------------------------------------
+    def _check_motors(self, dt: float, motor_speeds: np.ndarray) -> None:
+        """PX4 FailureDetector (motor status from ESC telemetry), while armed; see
+        `sitl.control.failure_detector`."""
+        p = self.p
+        speeds = motor_speeds if motor_speeds.dtype == np.float64 else motor_speeds.astype(float)
+        if speeds.shape != (self.count, self.vehicle.rotor_count):
+            return
+        watching = self.rows.armed if p["FD_ACT_EN"] >= 1 else self._watching  # (all False)
+        limits = (p["FD_ACT_MOT_THR"], p["FD_ACT_MOT_SPD"], p["FD_ACT_MOT_TOUT"] * 1e-3)
+        if self.detector.step_rows(self.now, dt, self.sent, speeds, limits, watching):
+            for row, rotor in zip(*np.nonzero(self.detector.flagged), strict=True):
+                self._motor_failed(int(row), int(rotor))
+
+    def _motor_failed(self, row: int, rotor: int) -> None:
+        """PX4 ControlAllocator::check_for_motor_failures with CA_FAILURE_MODE = 1: the first
+        failed motor is removed from the effectiveness matrix and B⁺ recomputed (`failure.reallocate`);
+        later failures are reported, not handled (PX4 handles only the first)."""
+        r = self.rows
+        self.failed[row].append(rotor)
+        motor = self.channels[rotor] + 1
+        if self.p["CA_FAILURE_MODE"] < 1:
+            self.emit(row, "text", f"Motor {motor} failure detected", Severity.CRITICAL)
+            return
+        if self.reallocations[row] is not None:
+            self.emit(row, "text", f"Motor {motor} failure detected: not handled", Severity.CRITICAL)
+            return
+        a = failure.reallocate(self.vehicle, [rotor])
+        self.reallocations[row] = a
+        self.any_reallocated = True
+        r.no_yaw[row] = not a.yaw
+        r.rotors[row, :, cascade.R_ALLOC : cascade.R_ALLOC + 6] = a.allocation
+        r.vehicle[row, cascade.V_FORCE_MAX] = min(self.base_force_max, a.max_collective)
+        for k in a.removed:
+            r.removed[row, self.channels[k]] = True
+        if not a.controllable:
+            left = self.vehicle.rotor_count - 1
+            self.emit(row, "text", f"Motor {motor} failure: {left} rotors cannot hold attitude", Severity.CRITICAL)
+            return
+        self.emit(row, "text", f"Motor {motor} failure detected, reallocating", Severity.CRITICAL)
+        motors = ",".join(str(self.channels[i] + 1) for i in a.used)
+        self.emit(row, "text", f"Allocation on motors {motors}" + ("" if a.yaw else ", yaw uncontrolled"),
+                  Severity.WARNING if a.yaw else Severity.CRITICAL)  # fmt: skip
+
+    def _restore_allocation(self, row: int) -> None:
+        """A new flight (arming): the vehicle's own B⁺ and a fresh detector."""
+        r = self.rows
+        r.rotors[row] = self.base_rotors[row]
+        r.vehicle[row, cascade.V_FORCE_MAX] = self.base_force_max
+        r.no_yaw[row] = False
+        r.removed[row] = False
+        self.reallocations[row] = None
+        self.failed[row] = []
+        self.detector.reset(self.mask(row))
+        self.any_reallocated = any(a is not None for a in self.reallocations) if self.count > 1 else False
