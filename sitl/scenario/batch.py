@@ -2,12 +2,13 @@
 
 `run_batch(scenario, seeds, overrides) -> list[ScenarioResult]` builds one
 `World(vehicle, count=N, seed=[…])` (the core's batch path: vehicle i draws exactly the noise a
-single run with seed s_i draws), flies all N on the flight stack's engine (`sitl.control.engine.
-StackEngine`, of which `FlightStack` is one row; one `cascade` call per step for all rows),
-applies the scenario's timed events to the whole batch with the scenario runner's own fault
-classes (`sitl.scenario.faults`: they act on every row of the world), and observes every step with numpy instead of N Python snapshots. The verdicts and messages come from the runner's
-own check and metric classes (`sitl.scenario.checks`), filled from the vectorized evidence, so a
-batch row's failure reads exactly as the per-run result's.
+single run with seed s_i draws), flies all N on the flight stack's engine
+(`sitl.control.engine.StackEngine`, of which `FlightStack` is one row; one `cascade` call per step
+for all rows), applies the scenario's timed events to the whole batch with the scenario runner's
+own fault classes (`sitl.scenario.faults`: they act on every row of the world), and observes
+every step with numpy instead of N Python snapshots. The verdicts and messages come from the
+runner's own check and metric classes (`sitl.scenario.checks`), filled from the vectorized
+evidence, so a batch row's failure reads exactly as the per-run result's.
 
 What is vectorized (anything else is refused by `check_batchable` with the event or check named;
 `sitl sweep --batch` then runs one seed per run):
