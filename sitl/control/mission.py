@@ -1,7 +1,10 @@
 """Missions: items as uploaded (MISSION_ITEM_INT) → what the stack flies (commands, frames,
 targets), and `Mission`, one vehicle's mission as PX4's navigator flies it (`src/modules/
-navigator/mission.cpp`, `mission_block.cpp`: takeoff, waypoints with acceptance radius and hold
-time, loiter, land, RTL, DO_JUMP, DO_CHANGE_SPEED).
+navigator/mission.cpp`, `mission_block.cpp`): takeoff, waypoints with acceptance radius and hold
+time, loiter, land, RTL, DO_JUMP, DO_CHANGE_SPEED, DO_SET_HOME; the heading of MIS_YAWMODE
+(`Mission::heading_sp_update`); corners cut at the speed PX4's trajectory allows in a turn
+(`math::computeMaxSpeedInWaypoint`, FlightTaskAuto) when the next item is a waypoint flown
+through; a finished mission loiters at its last item in MISSION (PX4 stays in AUTO.MISSION).
 
 Frames (MAV_FRAME): GLOBAL 0 and GLOBAL_INT 5 carry MSL altitude; GLOBAL_RELATIVE_ALT 3 and 6
 (and the terrain frames 10/11, flown as relative: there is no terrain model) carry altitude
@@ -16,8 +19,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sitl.control import cascade
 from sitl.control.interface import MissionItem, MissionState, Severity
-from sitl.control.rows import HOLD, MISSION
+from sitl.control.rows import MISSION
 from sitl.env.geodesy import Home, geodetic_to_ned
 
 if TYPE_CHECKING:
@@ -31,6 +35,7 @@ NAV_LAND = 21
 NAV_TAKEOFF = 22
 DO_JUMP = 177
 DO_CHANGE_SPEED = 178
+DO_SET_HOME = 179
 NAV_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF})
 POSITION_COMMANDS = frozenset({NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF})
 
@@ -271,17 +276,10 @@ class Mission:
         self.start_item()
 
     def complete(self) -> None:
-        """The last item is done: hold at it (PX4 loiters), unless it landed."""
-        host, row = self.host, self.row
+        """The last item is done: the vehicle loiters at it, still in MISSION (as PX4's mission
+        does: `mission_result.finished`, mode unchanged), unless it landed."""
         self.state = _COMPLETE
-        host.emit(row, "text", "Mission finished")
-        last = self.items[self.index] if self.index < len(self.items) else None
-        if last is not None and last.command == NAV_LAND:
-            return
-        if host.rows.armed[row] and not host.rows.on_ground[row]:
-            host.target(row)[:] = self.item_target
-            host.rows.goto_speed[row] = math.nan
-            host.switch(row, HOLD)
+        self.host.emit(self.row, "text", "Mission finished")
 
     # --- the step ----------------------------------------------------------------------------
     def guide(self) -> None:
@@ -310,6 +308,10 @@ class Mission:
             kind = item.param1 if math.isfinite(item.param1) else 1.0
             if cmd == DO_CHANGE_SPEED and math.isfinite(speed) and speed > 0 and int(kind) in (0, 1):
                 self.speed = float(item.param2)
+            if cmd == DO_SET_HOME:  # param1 1: here; else the item's position (PX4 commander's DO_SET_HOME)
+                here = item.param1 == 1.0 or (item.x == 0.0 and item.y == 0.0)
+                home = host.est[row, 0:3].copy() if here else np.array(target(item, host.origin, host.rows.home[row]))
+                host.set_home(home, row)
             self._reached()
             if cmd == DO_JUMP:
                 left = self.jumps.get(item.seq, int(item.param2))
@@ -362,6 +364,9 @@ class Mission:
             return
         host.hold_at(row, tgt.copy(), speed)
         radius = item.param2 if item.command == NAV_WAYPOINT and item.param2 > 0 else p["NAV_ACC_RAD"]
+        self._heading(pos, tgt, p)
+        if self.reached_at is None:
+            self._cut_corner(pos, tgt, item, radius, speed)
         if self.reached_at is None:
             horizontal = math.hypot(float(pos[0]) - tgt[0], float(pos[1]) - tgt[1])
             if horizontal <= radius and abs(float(pos[2]) - tgt[2]) <= p["NAV_MC_ALT_RAD"]:
@@ -375,3 +380,46 @@ class Mission:
             hold = 0.0
         if host.now - self.reached_at >= hold * 1e6:
             self._advance()
+
+    def _heading(self, pos: np.ndarray, tgt: np.ndarray, p: dict[str, float]) -> None:
+        """PX4 `Mission::heading_sp_update` for a waypoint (MIS_YAWMODE 1, 2, 3): the nose
+        towards the waypoint, towards home or away from it — updated only while farther than
+        NAV_ACC_RAD from where it points (close in, the bearing swings)."""
+        mode = int(p["MIS_YAWMODE"])
+        if mode == 0:
+            return  # the waypoint's own yaw (param4), set when the item started
+        host, row = self.host, self.row
+        point = tgt if mode == 1 else host.rows.home[row]
+        dn, de = float(point[0]) - float(pos[0]), float(point[1]) - float(pos[1])
+        if math.hypot(dn, de) > p["NAV_ACC_RAD"]:
+            yaw = math.atan2(de, dn) + (math.pi if mode == 3 else 0.0)
+            host.rows.yaw[row] = math.atan2(math.sin(yaw), math.cos(yaw))
+
+    def _cut_corner(self, pos: np.ndarray, tgt: np.ndarray, item: MissionItem, radius: float, speed: float) -> None:
+        """Fly through a waypoint the next item continues from (no hold time, the next item a
+        waypoint): arrive at the speed PX4's trajectory allows in the turn,
+        √(MPC_ACC_HOR · r · tan(α/2)) for the angle α between the legs and the acceptance radius r
+        (`math::computeMaxSpeedInWaypoint`), as a velocity feed-forward towards the waypoint, so
+        the vehicle does not stop there; it turns for the next leg inside the radius."""
+        if item.command != NAV_WAYPOINT or (math.isfinite(item.param1) and item.param1 > 0.0):
+            return
+        nxt = self.items[self.index + 1] if self.index + 1 < len(self.items) else None
+        if nxt is None or nxt.command != NAV_WAYPOINT:
+            return
+        host, row = self.host, self.row
+        n, e, _ = target(nxt, host.origin, host.rows.home[row])
+        if not (math.isfinite(n) and math.isfinite(e)):
+            return
+        inn, ine = float(tgt[0]) - float(pos[0]), float(tgt[1]) - float(pos[1])
+        outn, oute = n - float(tgt[0]), e - float(tgt[1])
+        d_in, d_out = math.hypot(inn, ine), math.hypot(outn, oute)
+        if d_in < 1e-3 or d_out < 1e-3:
+            return
+        cos_turn = (inn * outn + ine * oute) / (d_in * d_out)  # 1: straight on
+        alpha = math.pi - math.acos(max(-1.0, min(1.0, cos_turn)))  # the angle between the legs
+        if alpha <= 1e-3:
+            return  # a U-turn: stop at the waypoint
+        v = min(speed, math.sqrt(host.p["MPC_ACC_HOR"] * radius * math.tan(0.5 * alpha)))
+        sp = host.sp[row]
+        sp[cascade.S_VELOCITY] = v * inn / d_in
+        sp[cascade.S_VELOCITY + 1] = v * ine / d_in

@@ -132,6 +132,9 @@ SPECS: tuple[Spec, ...] = (
          kind="int32"),
     Spec("EKF2_BARO_NOISE", 3.5, 0.01, 15.0, "m", "baro height σ the filter weighs GNSS height against"),
     Spec("EKF2_GPS_P_NOISE", 0.5, 0.01, 10.0, "m", "minimum GNSS position σ (height: 1.5 ×)"),
+    # missions as PX4 flies them (issue 15; PX4 navigator's mission_params.c)
+    Spec("MIS_YAWMODE", 1.0, 0.0, 3.0, "", "mission heading: 0 as set by the waypoint, 1 towards the waypoint, "
+         "2 towards home, 3 away from home", kind="int32"),
 )
 
 

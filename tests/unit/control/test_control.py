@@ -149,7 +149,7 @@ def test_takeoff_mission_rtl(vehicle: str) -> None:
         p = reached[seq]
         assert math.hypot(p[0] - wp[0], p[1] - wp[1]) <= 1.0, (seq, p, wp)
         assert abs(p[2] - wp[2]) <= 0.8, (seq, p, wp)
-    assert f.stack.mode == Mode.HOLD
+    assert f.stack.mode == Mode.MISSION  # a finished mission loiters at its last item, in MISSION (PX4)
     f.run(3.0)
     assert np.linalg.norm(f.position - np.array(wps[3])) < 0.3
 
@@ -465,3 +465,76 @@ def test_mission_ending_in_rtl_and_bad_uploads() -> None:
     assert f.stack.mission_state == MissionState.COMPLETE
     assert f.run(40.0, lambda: not f.stack.armed), f.texts()
     assert math.hypot(*f.position[:2]) < 1.0
+
+
+# --- missions as PX4 flies them ----------------------------------------------------------------
+
+
+def _box(f: Flight, hold: float = 0.0, yaw_deg: float = math.nan) -> list[MissionItem]:
+    """Out 12 m north, then 12 m east: a 90° corner at (12, 0)."""
+    return [
+        MissionItem(seq=0, frame=1, command=16, x=12.0, y=0.0, z=-5.0, param1=hold, param4=yaw_deg),
+        MissionItem(seq=1, frame=1, command=16, x=12.0, y=12.0, z=-5.0, param4=yaw_deg),
+    ]
+
+
+def _speed_near(f: Flight, point: tuple[float, float], radius: float) -> float:
+    """The lowest ground speed while within `radius` of `point` (the vehicle's truth)."""
+    p = np.array(f.positions)
+    v = np.diff(p, axis=0) / 0.004
+    near = np.hypot(p[1:, 0] - point[0], p[1:, 1] - point[1]) < radius
+    return float(np.hypot(v[near, 0], v[near, 1]).min())
+
+
+def test_mission_cuts_a_corner_it_flies_through_and_stops_where_it_holds() -> None:
+    """A waypoint with no hold time and a waypoint after it is flown through: the vehicle arrives
+    at PX4's turn speed √(MPC_ACC_HOR · NAV_ACC_RAD · tan 45°) ≈ 2.4 m/s and turns inside the
+    acceptance radius; with a hold time (3 s) it stops there."""
+    through = Flight()
+    through.takeoff(5.0)
+    assert through.stack.upload_mission(_box(through)).accepted and through.stack.start_mission().accepted
+    assert through.run(30.0, lambda: through.stack.mission_state == MissionState.COMPLETE), through.texts()
+    stopping = Flight()
+    stopping.takeoff(5.0)
+    assert stopping.stack.upload_mission(_box(stopping, hold=3.0)).accepted and stopping.stack.start_mission().accepted
+    assert stopping.run(30.0, lambda: stopping.stack.mission_state == MissionState.COMPLETE), stopping.texts()
+    assert _speed_near(through, (12.0, 0.0), 2.0) > 1.0
+    assert _speed_near(stopping, (12.0, 0.0), 2.0) < 0.3
+    assert through.t < stopping.t - 1.0  # and it is there sooner
+    corner = np.array(through.positions)
+    assert np.hypot(corner[:, 0] - 12.0, corner[:, 1]).min() < 2.0  # it did pass by the corner
+
+
+@pytest.mark.parametrize(("mode", "expected_deg"), [(0, 30.0), (1, 90.0), (3, 90.0 + 180.0 - 45.0)])
+def test_mission_heading_follows_mis_yawmode(mode: int, expected_deg: float) -> None:
+    """MIS_YAWMODE (PX4 Mission::heading_sp_update): 0 the waypoint's own yaw (param4), 1 the nose
+    towards the waypoint (east of the first one: 90°), 3 the tail towards home (at (12, 12):
+    home bears 225°, so the nose 45°)."""
+    f = Flight(params={"MIS_YAWMODE": float(mode)})
+    f.takeoff(5.0)
+    items = [MissionItem(seq=0, frame=1, command=16, x=0.0, y=12.0, z=-5.0, param4=30.0),
+             MissionItem(seq=1, frame=1, command=16, x=12.0, y=12.0, z=-5.0, param4=30.0)]  # fmt: skip
+    assert f.stack.upload_mission(items).accepted and f.stack.start_mission().accepted
+    f.run(2.5)  # on the first leg, far from the waypoint
+    yaw = math.degrees(float(f.stack.setpoint().yaw or 0.0))
+    if mode == 3:
+        expected_deg = math.degrees(math.atan2(-f.position[1], -f.position[0])) + 180.0
+    assert abs((yaw - expected_deg + 180.0) % 360.0 - 180.0) < 3.0, (yaw, expected_deg)
+
+
+def test_mission_do_set_home_moves_home_and_rtl_returns_there() -> None:
+    """A DO_SET_HOME item (param1 1: here) in a mission sets home where the vehicle is; the RTL
+    that ends the mission lands there, not at the takeoff point."""
+    f = Flight(params={"RTL_RETURN_ALT": 6.0})
+    f.takeoff(5.0)
+    items = [
+        MissionItem(seq=0, frame=1, command=16, x=10.0, y=-4.0, z=-5.0, param1=1.0),
+        MissionItem(seq=1, frame=2, command=179, param1=1.0),  # DO_SET_HOME: here
+        MissionItem(seq=2, frame=1, command=16, x=0.0, y=0.0, z=-5.0),
+        MissionItem(seq=3, frame=2, command=20),  # RTL
+    ]
+    assert f.stack.upload_mission(items).accepted and f.stack.start_mission().accepted
+    assert f.run(60.0, lambda: not f.stack.armed), f.texts()
+    assert "Home position set" in f.texts()
+    assert math.hypot(f.stack.home[0] - 10.0, f.stack.home[1] + 4.0) < 1.0
+    assert math.hypot(f.position[0] - 10.0, f.position[1] + 4.0) < 1.0
