@@ -156,6 +156,7 @@ def guide_rows(
     goto_speed: np.ndarray,
     landing: np.ndarray,
     rtl_phase: np.ndarray,
+    rtl_destination: np.ndarray,
     offboard: np.ndarray,
     mission_active: np.ndarray,
     mission_takeoff: np.ndarray,
@@ -204,8 +205,9 @@ def guide_rows(
         elif m == RTL:
             before = rtl_phase[i]
             if before != navigator.NONE:
-                phase = navigator.rtl_row(before, e, home[i], s, tp[T_RTL_ALT], tp[T_ALT_RAD], tp[T_ACC_RAD],
-                                          tp[T_LAND_ALT1], tp[T_LAND_ALT2], tp[T_DOWN], tp[T_LAND_SPEED])  # fmt: skip
+                phase = navigator.rtl_row(before, e, rtl_destination[i], s, tp[T_RTL_ALT], tp[T_ALT_RAD],
+                                          tp[T_ACC_RAD], tp[T_LAND_ALT1], tp[T_LAND_ALT2], tp[T_DOWN],
+                                          tp[T_LAND_SPEED])  # fmt: skip
                 rtl_phase[i] = phase
                 yaw_rate[i] = 0.0
                 speed_xy[i] = cruise
@@ -403,10 +405,16 @@ class StackEngine:
         self.rows.yaw_rate[row] = 0.0
         self.rows.speed_xy[row] = self.p["MPC_XY_CRUISE"]
 
-    def switch(self, row: int, mode: int) -> None:
+    def rtl_destination(self, row: int) -> np.ndarray:
+        """Where RTL takes the row: its home (PX4 RTL_TYPE 0)."""
+        return self.rows.home[row].copy()
+
+    def switch(self, row: int, mode: int, guided: bool = False) -> None:
         """Enter `mode` (a `MODES` index): a running mission pauses, landing stops outside
-        LAND/RTL/MISSION; a change is an event."""
+        LAND/RTL/MISSION; a change is an event. `guided`: the mode flies a target a request gave
+        (takeoff, goto), which ArduCopter names GUIDED whatever follows (a takeoff's hold)."""
         r = self.rows
+        r.guided[row] = guided
         mission = self.missions[row]
         if mode != MISSION and mission.state_is_active:
             mission.pause()
@@ -535,7 +543,7 @@ class StackEngine:
             ground = float(p[2]) if r.on_ground[i] else float(r.home[i, 2])
             r.takeoff_target[i] = (float(p[0]), float(p[1]), ground - alt)
             self.target(i)[:] = r.takeoff_target[i]
-            self.switch(i, TAKEOFF)
+            self.switch(i, TAKEOFF, guided=True)
         return out
 
     def land(self, rows: Rows | None = None) -> list[str]:
@@ -555,6 +563,7 @@ class StackEngine:
                 out[i] = "RTL denied: no valid position estimate"
                 continue
             r.rtl_phase[i] = navigator.CLIMB
+            r.rtl_destination[i] = self.rtl_destination(i)
             r.landing[i] = False
             self.target(i)[:] = self.braking_point(i)
             self.switch(i, RTL)
@@ -586,7 +595,7 @@ class StackEngine:
                 if yaw is not None:
                     r.yaw[i] = float(yaw)
                 r.goto_speed[i] = float(speed) if speed is not None and speed > 0.0 else math.nan
-                self.switch(i, HOLD)
+                self.switch(i, HOLD, guided=True)
         return out
 
     def set_home(self, position: np.ndarray | None = None, rows: Rows | None = None) -> list[str]:
@@ -751,8 +760,8 @@ class StackEngine:
             for i in np.flatnonzero(armed & (r.mode == MISSION)):
                 self.missions[int(i)].guide()
         if guide_rows(r.mode, armed, r.valid, r.finite, r.on_ground, self.est, self.sp, r.home, r.takeoff_target,
-                      r.yaw, r.yaw_rate, r.speed_xy, r.goto_speed, r.landing, r.rtl_phase, r.offboard,
-                      r.mission_active, r.mission_takeoff, r.no_yaw, self.task_params, self._task_events,
+                      r.yaw, r.yaw_rate, r.speed_xy, r.goto_speed, r.landing, r.rtl_phase, r.rtl_destination,
+                      r.offboard, r.mission_active, r.mission_takeoff, r.no_yaw, self.task_params, self._task_events,
                       self._landed_next):  # fmt: skip
             for i in np.flatnonzero(self._task_events):
                 self._task_event(int(i), int(self._task_events[i]))

@@ -4,8 +4,8 @@ NAV_ACC_RAD / NAV_MC_ALT_RAD; the offboard setpoint handling of `mc_pos_control`
 in RTL or OFFBOARD. The mission items are `sitl.control.mission_runner.Mission`'s (per vehicle,
 Python: item lists).
 
-RTL: climb to the return altitude if lower, fly home at it, descend and land on the land speed
-profile.
+RTL: climb to the return altitude if lower, fly to the destination (home, or the rally point
+`engine.StackEngine.rtl_destination` chose) at it, descend and land on the land speed profile.
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ _SP, _SV, _SA = cascade.S_POSITION, cascade.S_VELOCITY, cascade.S_ACCEL
 def rtl_row(
     phase: int,
     est: np.ndarray,
-    home: np.ndarray,
+    destination: np.ndarray,
     sp: np.ndarray,
     return_alt: float,
     alt_radius: float,
@@ -40,13 +40,14 @@ def rtl_row(
     slow: float,
 ) -> int:
     """One RTL step of one row: writes the row's target, velocity and acceleration setpoints
-    (`sp`, the cascade's setpoint row) from its estimate row and home, and returns the phase it is
-    in now (`NONE` in, nothing written). The caller sets the yaw rate 0 and the cruise speed, and
+    (`sp`, the cascade's setpoint row) from its estimate row and its destination (home or a rally
+    point; RTL_RETURN_ALT is above it), and returns the phase it is in now (`NONE` in, nothing
+    written). The caller sets the yaw rate 0 and the cruise speed, and
     lands (`landing`) once the phase is `LAND`."""
     if phase == NONE:
         return phase
     down = est[2]
-    safe = home[2] - return_alt
+    safe = destination[2] - return_alt
     if phase == CLIMB:
         sp[_SP + 2] = min(sp[_SP + 2], safe)
         for k in range(3):
@@ -54,25 +55,25 @@ def rtl_row(
             sp[_SA + k] = 0.0
         if down <= safe + alt_radius or sp[_SP + 2] >= down - 0.5:
             phase = RETURN
-            sp[_SP] = home[0]
-            sp[_SP + 1] = home[1]
+            sp[_SP] = destination[0]
+            sp[_SP + 1] = destination[1]
             sp[_SP + 2] = min(down, safe)
     if phase == RETURN:
-        sp[_SP] = home[0]
-        sp[_SP + 1] = home[1]
+        sp[_SP] = destination[0]
+        sp[_SP + 1] = destination[1]
         for k in range(3):
             sp[_SV + k] = 0.0
             sp[_SA + k] = 0.0
-        near = math.hypot(est[0] - home[0], est[1] - home[1]) < acceptance_radius
+        near = math.hypot(est[0] - destination[0], est[1] - destination[1]) < acceptance_radius
         if near and math.hypot(est[3], est[4]) < 1.0:
             phase = LAND
     if phase == LAND:
-        sp[_SP] = home[0]
-        sp[_SP + 1] = home[1]
+        sp[_SP] = destination[0]
+        sp[_SP + 1] = destination[1]
         sp[_SP + 2] = math.nan
         sp[_SV] = 0.0
         sp[_SV + 1] = 0.0
-        sp[_SV + 2] = descent_speed(home[2] - down, land_alt1, land_alt2, fast, slow)
+        sp[_SV + 2] = descent_speed(destination[2] - down, land_alt1, land_alt2, fast, slow)
         for k in range(3):
             sp[_SA + k] = 0.0
     return phase

@@ -56,6 +56,8 @@ class StackRows:
     takeoff_target: np.ndarray  # (N, 3) NED
     landing: np.ndarray  # (N,) bool: descending to land (LAND, RTL's or a mission's landing)
     rtl_phase: np.ndarray  # (N,) int64: `navigator` RTL phase
+    rtl_destination: np.ndarray  # (N, 3) NED: where RTL returns to and lands (home, or a rally point)
+    guided: np.ndarray  # (N,) bool: flying a target a request gave (takeoff, goto): ArduCopter's GUIDED
     mission_active: np.ndarray  # (N,) bool: MISSION with an active mission (it wants to fly)
     mission_takeoff: np.ndarray  # (N,) bool: the mission flies its takeoff item
     offboard: np.ndarray  # (N, O_SIZE)
@@ -100,6 +102,8 @@ class StackRows:
             takeoff_target=np.zeros((n, 3)),
             landing=np.zeros(n, bool),
             rtl_phase=np.zeros(n, np.int64),
+            rtl_destination=np.zeros((n, 3)),
+            guided=np.zeros(n, bool),
             mission_active=np.zeros(n, bool),
             mission_takeoff=np.zeros(n, bool),
             offboard=np.full((n, O_SIZE), np.nan),

@@ -79,6 +79,11 @@ class FlightStack:
         return MODES[self.rows.mode[0]]
 
     @property
+    def guided(self) -> bool:
+        """The mode flies a target a request gave (takeoff, goto): ArduCopter reports GUIDED."""
+        return bool(self.rows.guided[0])
+
+    @property
     def landed_state(self) -> LandedState:
         return _LANDED_STATES[int(self.rows.landed_state[0])]
 
