@@ -311,3 +311,25 @@ def test_an_offboard_stream_batches_bit_identical_to_per_run() -> None:
     assert all(r.passed for r in per_run), [r.failures for r in per_run]
     _same(per_run, batch)
     assert _rows(per_run) == _rows(batch)
+
+
+TESTED_ABOVE = ("low_battery_rtl", "motor_failure_hexa")
+
+
+@pytest.mark.parametrize("path", [p for p in sorted(SCENARIOS.glob("*.toml")) if p.stem not in TESTED_ABOVE],
+                         ids=lambda p: p.stem)  # fmt: skip
+def test_every_example_scenario_batches_bit_identical_or_says_why_not(path: Path) -> None:
+    """The other shipped scenarios (a PX4-style mission, gusts, a degraded motor): each either
+    batches with every row equal to its per-run flight, or is refused with the reason (the filter
+    estimator's)."""
+    sc = load(path)
+    if sc.spec.estimator != "truth":
+        with pytest.raises(BatchUnsupportedError, match="estimator"):
+            check_batchable(sc)
+        return
+    seeds = [0, 1]
+    batch = run_batch(sc, seeds, {})
+    per_run = [sweep.run_one(sc, s, {}) for s in seeds]
+    assert all(r.error is None and r.passed for r in per_run), [r.failures for r in per_run]
+    _same(per_run, batch)
+    assert _rows(per_run) == _rows(batch)
