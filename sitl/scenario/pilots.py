@@ -8,7 +8,7 @@ arm/takeoff/goto/… and says what came of it, `armed` and `mode` are what check
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -21,7 +21,28 @@ FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 _MODE_NAMES = {m: m.value for m in Mode}
 
 
-def make_pilot(run: Any) -> Any:
+class Pilot(Protocol):
+    """What flies a scenario for the runner (`ScenarioRun`): the built-in stack (`BuiltinPilot`),
+    a harness controller (`harness.HarnessPilot`) or real PX4 (`px4.Px4Pilot`). Each `step` runs
+    the autopilot for one world step and steps the world; `command` answers a scenario command
+    with "accepted" or why not."""
+
+    @property
+    def armed(self) -> bool: ...
+
+    @property
+    def mode(self) -> str: ...
+
+    def step(self, run: Any) -> None: ...
+
+    def command(self, run: Any, name: str, a: dict[str, Any]) -> str: ...
+
+    def stream_setpoint(self, run: Any, sp: Setpoint) -> None: ...
+
+    def close(self) -> None: ...
+
+
+def make_pilot(run: Any) -> Pilot:
     kind = run.spec.controller.kind
     if kind == "builtin":
         return BuiltinPilot(run)

@@ -24,7 +24,7 @@ import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from .checks import Metrics, make_check
 from .conditions import Snapshot
 from .result import CheckFailure, ScenarioResult
 from .schema import EventSpec, Parsed
+
+if TYPE_CHECKING:
+    from .pilots import Pilot
 
 Progress = Callable[[float], None]
 
@@ -398,7 +401,7 @@ class ScenarioRun:
         self._streams.clear()
 
     # --- controller, recording, result ------------------------------------------------------
-    def _make_pilot(self) -> Any:
+    def _make_pilot(self) -> Pilot:
         from .pilots import make_pilot
 
         return make_pilot(self)
