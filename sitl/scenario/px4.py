@@ -309,6 +309,10 @@ class Px4Pilot:
             0,
         )
 
+    def setpoint_ned(self) -> None:
+        """PX4's own setpoint is not on the simulator link: nothing to draw."""
+        return None
+
     def stream_setpoint(self, run: Any, sp: Any) -> None:
         t = run.time_us
         if t < self._next_setpoint_us:

@@ -417,14 +417,12 @@ class ScenarioRun:
 
         self.recorder = FlightRecorder(self.world, self.recording_handle, armed=armed, attach=True)
         self.recorder.event(f"scenario {self.spec.name}, seed {self.seed}")
-        if hasattr(self.pilot, "setpoint_ned"):
+        def setpoint(world: Any) -> None:
+            target = self.pilot.setpoint_ned()
+            if target is not None:
+                self.recorder.set_setpoint(target)
 
-            def setpoint(world: Any) -> None:
-                target = self.pilot.setpoint_ned()
-                if target is not None:
-                    self.recorder.set_setpoint(target)
-
-            self.world.add_observer(setpoint)
+        self.world.add_observer(setpoint)
 
     def _close(self) -> None:
         with contextlib.suppress(Exception):  # a pilot that cannot close must not hide the result
