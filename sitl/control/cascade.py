@@ -6,12 +6,32 @@ one row per vehicle, so a batch of N vehicles (a Monte-Carlo sweep) is the same 
 
     estimate  (N, E_SIZE)  position, velocity, attitude wxyz, body rate
     setpoint  (N, S_SIZE)  target position (NaN = velocity-controlled), velocity (feed-forward or
-                           setpoint), acceleration feed-forward, yaw, yaw rate, speed limits, flags
+                           setpoint), acceleration feed-forward, yaw, yaw rate, speed limits, flags;
+                           then attitude wxyz, body rate, collective thrust for the rows whose
+                           flags skip the outer loops (below)
     gains     (N, G_SIZE)  the parameters in the cascade's units (`sitl.control.parameters`)
     vehicle   (N, V_SIZE)  mass, inertia, rotor and command-curve constants (`vehicle_row`)
     rotors    (N, R, 7)    B⁺ rows (6) and channel per rotor
     state     (N, X_SIZE)  integrators and derivative filters (zeros to start)
     → actuators (N, C) in [0, 1], diagnostics (N, D_SIZE)
+
+Where the loop is entered is a row's flags, as PX4's vehicle_control_mode picks which of
+mc_pos_control / mc_att_control / mc_rate_control run (issue 15):
+
+    no flag        position/velocity/acceleration → attitude → rate (Position, Hold, Mission, …)
+    FLAG_ATTITUDE  attitude S_ATTITUDE + collective S_THRUST → rate (PX4 Stabilized; offboard
+                   SET_ATTITUDE_TARGET with an attitude); S_YAW_RATE is the yaw-rate feed-forward
+                   about world z (PX4 yaw_sp_move_rate); with FLAG_RATE_FF S_BODY_RATE is added to
+                   the attitude loop's rate setpoint
+    FLAG_RATES     body rate S_BODY_RATE + collective S_THRUST (PX4 Acro; SET_ATTITUDE_TARGET with
+                   rates only)
+
+S_THRUST is PX4's normalised collective (vehicle_attitude_setpoint.thrust_body z, sign dropped,
+0…1): like PX4's control allocation with THR_MDL_FAC = 0 it is the actuator command every rotor
+would get, so the vehicle's hover command (MPC_THR_HOVER, 0.707 for iris) hovers; the cascade turns
+it into newtons through the vehicle's own command curve. In these rows the velocity integrator is
+held at zero (a later position-mode row starts clean) and the velocity/acceleration diagnostics are
+NaN (not controlled, as PX4's vehicle_local_position_setpoint).
 """
 
 from __future__ import annotations
@@ -34,7 +54,7 @@ from sitl.control.position import acceleration_to_specific_force, position_to_ve
 from sitl.control.rate import acceleration_to_torque, rate_to_acceleration
 from sitl.model.jit import njit
 from sitl.model.quaternion import yaw_of
-from sitl.model.rotor import CURVES
+from sitl.model.rotor import CURVES, command_to_speed
 from sitl.vehicle import Vehicle
 
 # estimate columns
@@ -43,9 +63,14 @@ E_POSITION, E_VELOCITY, E_ATTITUDE, E_RATE, E_SIZE = 0, 3, 6, 10, 13
 # setpoint columns
 S_POSITION, S_VELOCITY, S_ACCEL = 0, 3, 6
 S_YAW, S_YAW_RATE, S_SPEED_XY, S_SPEED_UP, S_SPEED_DOWN, S_FLAGS = 9, 10, 11, 12, 13, 14
-S_SIZE = 15
 FLAG_IDLE = 1  # armed on the ground: rotors at idle, loops reset
 FLAG_GROUNDED = 2  # commanding but still in ground contact: integrators held at zero
+# manual and attitude offboard (issue 15): appended columns, flags that skip the outer loops
+S_ATTITUDE, S_BODY_RATE, S_THRUST = 15, 19, 22  # wxyz body → NED; rad/s FRD; normalised collective 0…1
+S_SIZE = 23
+FLAG_ATTITUDE = 4  # track S_ATTITUDE with collective S_THRUST (no position/velocity loops)
+FLAG_RATES = 8  # track S_BODY_RATE with collective S_THRUST (no attitude loop either)
+FLAG_RATE_FF = 16  # with FLAG_ATTITUDE: S_BODY_RATE is a body-rate feed-forward
 
 # gain columns (units: see sitl.control.parameters)
 G_RATE = 0  # 3 × 4 block: roll, pitch, yaw × P, I, D, FF
@@ -114,6 +139,35 @@ def _lowpass(previous: float, value: float, dt: float, cutoff_hz: float) -> floa
 
 
 @njit
+def collective_thrust(command: float, vehicle: np.ndarray, rotor_count: int) -> float:
+    """Newtons along body z for PX4's normalised collective `command` (0…1, clipped): every rotor at
+    that actuator command through the vehicle's command curve (PX4's allocation with THR_MDL_FAC
+    = 0). A non-finite command asks for the assumed weight, m·g."""
+    if not math.isfinite(command):
+        return vehicle[V_MASS] * vehicle[V_GRAVITY]
+    omega = command_to_speed(
+        min(max(command, 0.0), 1.0),
+        vehicle[V_CURVE],
+        vehicle[V_SCALE],
+        vehicle[V_OFFSET],
+        vehicle[V_EXPO],
+        vehicle[V_SPEED_MIN],
+        vehicle[V_SPEED_MAX],
+    )
+    return rotor_count * vehicle[V_KF] * omega * omega
+
+
+@njit
+def _attitude_setpoint(sp: np.ndarray, q: np.ndarray) -> tuple[float, float, float, float]:
+    """S_ATTITUDE normalised; a non-finite or zero quaternion levels the vehicle at its heading."""
+    w, x, y, z = sp[S_ATTITUDE], sp[S_ATTITUDE + 1], sp[S_ATTITUDE + 2], sp[S_ATTITUDE + 3]
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if not math.isfinite(n) or n < 1e-6:
+        return thrust_to_attitude(0.0, 0.0, -1.0, yaw_of(q[0], q[1], q[2], q[3]))
+    return w / n, x / n, y / n, z / n
+
+
+@njit
 def cascade(
     estimate: np.ndarray,
     setpoint: np.ndarray,
@@ -171,78 +225,116 @@ def cascade(
             for k in range(3):
                 x[X_VEL_I + k] = 0.0
                 x[X_RATE_I + k] = 0.0
-        # position → velocity → acceleration → specific force
-        position_to_velocity(
-            sp[S_POSITION : S_POSITION + 3],
-            sp[S_VELOCITY : S_VELOCITY + 3],
-            pos,
-            g[G_XY_P],
-            g[G_Z_P],
-            g[G_ACC_XY],
-            g[G_ACC_Z],
-            sp[S_SPEED_XY],
-            sp[S_SPEED_UP],
-            sp[S_SPEED_DOWN],
-            vel_sp,
-        )
-        freeze_xy = grounded or (sat & 16) != 0
-        freeze_z = grounded or (sat & 32) != 0
-        velocity_to_acceleration(
-            vel_sp,
-            vel,
-            sp[S_ACCEL : S_ACCEL + 3],
-            x[X_VEL_I : X_VEL_I + 3],
-            x[X_VEL_DOT : X_VEL_DOT + 3],
-            g[G_XY_VEL_P],
-            g[G_XY_VEL_I],
-            g[G_XY_VEL_D],
-            g[G_Z_VEL_P],
-            g[G_Z_VEL_I],
-            g[G_Z_VEL_D],
-            g[G_VEL_INT_LIM],
-            dt,
-            freeze_xy,
-            freeze_z,
-            acc_sp,
-        )
-        # rotor-drag feed-forward at the velocity setpoint (Faessler, Franchi & Scaramuzza, RA-L 2018):
-        # without it the integrator has to learn the drag of every cruise speed and unlearn it on arrival
-        # The drag acts in the rotor plane (body x–y, k_d) and along the axis (k_z), so it is formed in
-        # the body frame at the current attitude: tilted forward, part of it lifts.
-        drag = g[G_DRAG_FF]
-        if drag > 0.0:
-            w_, x_, y_, z_ = q[0], q[1], q[2], q[3]
-            r00, r01, r02 = 1 - 2 * (y_ * y_ + z_ * z_), 2 * (x_ * y_ - w_ * z_), 2 * (x_ * z_ + w_ * y_)
-            r10, r11, r12 = 2 * (x_ * y_ + w_ * z_), 1 - 2 * (x_ * x_ + z_ * z_), 2 * (y_ * z_ - w_ * x_)
-            r20, r21, r22 = 2 * (x_ * z_ - w_ * y_), 2 * (y_ * z_ + w_ * x_), 1 - 2 * (x_ * x_ + y_ * y_)
-            bx_ = drag * v[V_DRAG_XY] * (r00 * vel_sp[0] + r10 * vel_sp[1] + r20 * vel_sp[2])
-            by_ = drag * v[V_DRAG_XY] * (r01 * vel_sp[0] + r11 * vel_sp[1] + r21 * vel_sp[2])
-            bz_ = drag * v[V_DRAG_Z] * (r02 * vel_sp[0] + r12 * vel_sp[1] + r22 * vel_sp[2])
-            acc_sp[0] += r00 * bx_ + r01 * by_ + r02 * bz_
-            acc_sp[1] += r10 * bx_ + r11 * by_ + r12 * bz_
-            acc_sp[2] += r20 * bx_ + r21 * by_ + r22 * bz_
-        mass = v[V_MASS]
-        f_max = v[V_FORCE_MAX] / mass
-        force_flags = acceleration_to_specific_force(
-            acc_sp, v[V_GRAVITY], g[G_TILT_MAX], g[G_THR_MIN] * f_max, g[G_THR_MAX] * f_max, force
-        )
-        # thrust vector + yaw → attitude → rate
-        yaw = sp[S_YAW]
-        if not math.isfinite(yaw):
-            yaw = yaw_of(q[0], q[1], q[2], q[3])
-        qd = thrust_to_attitude(force[0], force[1], force[2], yaw)
-        attitude_to_rate(
-            q,
-            qd,
-            sp[S_YAW_RATE],
-            g[G_ROLL_P],
-            g[G_PITCH_P],
-            g[G_YAW_P],
-            g[G_YAW_WEIGHT],
-            g[G_RATE_MAX_RP],
-            g[G_RATE_MAX_YAW],
-            rate_sp,
-        )
+        attitude_mode = (flags & FLAG_ATTITUDE) != 0
+        rates_mode = (flags & FLAG_RATES) != 0
+        force_flags = 0
+        if rates_mode or attitude_mode:
+            # PX4 Stabilized / Acro / attitude offboard: the outer loops do not run
+            for k in range(3):
+                x[X_VEL_I + k] = 0.0
+                vel_sp[k] = math.nan
+                acc_sp[k] = math.nan
+            collective = collective_thrust(sp[S_THRUST], v, nr)
+            if rates_mode:
+                qd = (q[0], q[1], q[2], q[3])
+                for k in range(3):
+                    r_k = sp[S_BODY_RATE + k]
+                    rate_sp[k] = r_k if math.isfinite(r_k) else 0.0
+            else:
+                qd = _attitude_setpoint(sp, q)
+                attitude_to_rate(
+                    q,
+                    qd,
+                    sp[S_YAW_RATE],
+                    g[G_ROLL_P],
+                    g[G_PITCH_P],
+                    g[G_YAW_P],
+                    g[G_YAW_WEIGHT],
+                    g[G_RATE_MAX_RP],
+                    g[G_RATE_MAX_YAW],
+                    rate_sp,
+                )
+                if flags & FLAG_RATE_FF:
+                    for k in range(3):
+                        r_k = sp[S_BODY_RATE + k]
+                        if math.isfinite(r_k):
+                            rate_sp[k] += r_k
+        else:
+            # position → velocity → acceleration → specific force
+            position_to_velocity(
+                sp[S_POSITION : S_POSITION + 3],
+                sp[S_VELOCITY : S_VELOCITY + 3],
+                pos,
+                g[G_XY_P],
+                g[G_Z_P],
+                g[G_ACC_XY],
+                g[G_ACC_Z],
+                sp[S_SPEED_XY],
+                sp[S_SPEED_UP],
+                sp[S_SPEED_DOWN],
+                vel_sp,
+            )
+            freeze_xy = grounded or (sat & 16) != 0
+            freeze_z = grounded or (sat & 32) != 0
+            velocity_to_acceleration(
+                vel_sp,
+                vel,
+                sp[S_ACCEL : S_ACCEL + 3],
+                x[X_VEL_I : X_VEL_I + 3],
+                x[X_VEL_DOT : X_VEL_DOT + 3],
+                g[G_XY_VEL_P],
+                g[G_XY_VEL_I],
+                g[G_XY_VEL_D],
+                g[G_Z_VEL_P],
+                g[G_Z_VEL_I],
+                g[G_Z_VEL_D],
+                g[G_VEL_INT_LIM],
+                dt,
+                freeze_xy,
+                freeze_z,
+                acc_sp,
+            )
+            # rotor-drag feed-forward at the velocity setpoint (Faessler, Franchi & Scaramuzza, RA-L 2018):
+            # without it the integrator has to learn the drag of every cruise speed and unlearn it on arrival
+            # The drag acts in the rotor plane (body x–y, k_d) and along the axis (k_z), so it is formed in
+            # the body frame at the current attitude: tilted forward, part of it lifts.
+            drag = g[G_DRAG_FF]
+            if drag > 0.0:
+                w_, x_, y_, z_ = q[0], q[1], q[2], q[3]
+                r00, r01, r02 = 1 - 2 * (y_ * y_ + z_ * z_), 2 * (x_ * y_ - w_ * z_), 2 * (x_ * z_ + w_ * y_)
+                r10, r11, r12 = 2 * (x_ * y_ + w_ * z_), 1 - 2 * (x_ * x_ + z_ * z_), 2 * (y_ * z_ - w_ * x_)
+                r20, r21, r22 = 2 * (x_ * z_ - w_ * y_), 2 * (y_ * z_ + w_ * x_), 1 - 2 * (x_ * x_ + y_ * y_)
+                bx_ = drag * v[V_DRAG_XY] * (r00 * vel_sp[0] + r10 * vel_sp[1] + r20 * vel_sp[2])
+                by_ = drag * v[V_DRAG_XY] * (r01 * vel_sp[0] + r11 * vel_sp[1] + r21 * vel_sp[2])
+                bz_ = drag * v[V_DRAG_Z] * (r02 * vel_sp[0] + r12 * vel_sp[1] + r22 * vel_sp[2])
+                acc_sp[0] += r00 * bx_ + r01 * by_ + r02 * bz_
+                acc_sp[1] += r10 * bx_ + r11 * by_ + r12 * bz_
+                acc_sp[2] += r20 * bx_ + r21 * by_ + r22 * bz_
+            mass = v[V_MASS]
+            f_max = v[V_FORCE_MAX] / mass
+            force_flags = acceleration_to_specific_force(
+                acc_sp, v[V_GRAVITY], g[G_TILT_MAX], g[G_THR_MIN] * f_max, g[G_THR_MAX] * f_max, force
+            )
+            # thrust vector + yaw → attitude → rate
+            yaw = sp[S_YAW]
+            if not math.isfinite(yaw):
+                yaw = yaw_of(q[0], q[1], q[2], q[3])
+            qd = thrust_to_attitude(force[0], force[1], force[2], yaw)
+            attitude_to_rate(
+                q,
+                qd,
+                sp[S_YAW_RATE],
+                g[G_ROLL_P],
+                g[G_PITCH_P],
+                g[G_YAW_P],
+                g[G_YAW_WEIGHT],
+                g[G_RATE_MAX_RP],
+                g[G_RATE_MAX_YAW],
+                rate_sp,
+            )
+            # collective: the specific force projected on the current thrust axis (Lee et al. 2010)
+            bx, by, bz = body_z(q[0], q[1], q[2], q[3])
+            collective = mass * max(-(force[0] * bx + force[1] * by + force[2] * bz), 0.0)
         rate_gains = g[G_RATE : G_RATE + 12].reshape((3, 4))
         rate_to_acceleration(
             rate_sp,
@@ -258,9 +350,6 @@ def cascade(
         )
         inertia = v[V_INERTIA : V_INERTIA + 9].reshape((3, 3))
         acceleration_to_torque(alpha, rate, inertia, torque)
-        # collective: the specific force projected on the current thrust axis (Lee et al. 2010)
-        bx, by, bz = body_z(q[0], q[1], q[2], q[3])
-        collective = mass * max(-(force[0] * bx + force[1] * by + force[2] * bz), 0.0)
         alloc_flags = allocate(
             collective,
             torque[0],
