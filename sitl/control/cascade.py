@@ -25,6 +25,9 @@ mc_pos_control / mc_att_control / mc_rate_control run (issue 15):
                    the attitude loop's rate setpoint
     FLAG_RATES     body rate S_BODY_RATE + collective S_THRUST (PX4 Acro; SET_ATTITUDE_TARGET with
                    rates only)
+    FLAG_ACC_XY    the full cascade, but horizontally S_ACCEL x, y is the acceleration itself (no
+                   velocity P/I/D): PX4 Altitude mode's stick tilt (FlightTaskManualAltitude sets
+                   only the acceleration in xy); the vertical axis is flown as usual
 
 S_THRUST is PX4's normalised collective (vehicle_attitude_setpoint.thrust_body z, sign dropped,
 0…1): like PX4's control allocation with THR_MDL_FAC = 0 it is the actuator command every rotor
@@ -71,6 +74,7 @@ S_SIZE = 23
 FLAG_ATTITUDE = 4  # track S_ATTITUDE with collective S_THRUST (no position/velocity loops)
 FLAG_RATES = 8  # track S_BODY_RATE with collective S_THRUST (no attitude loop either)
 FLAG_RATE_FF = 16  # with FLAG_ATTITUDE: S_BODY_RATE is a body-rate feed-forward
+FLAG_ACC_XY = 32  # horizontal velocity loop off: S_ACCEL x, y is the acceleration (PX4 Altitude mode)
 
 # gain columns (units: see sitl.control.parameters)
 G_RATE = 0  # 3 × 4 block: roll, pitch, yaw × P, I, D, FF
@@ -294,6 +298,12 @@ def cascade(
                 freeze_z,
                 acc_sp,
             )
+            if flags & FLAG_ACC_XY:
+                for k in range(2):
+                    a_k = sp[S_ACCEL + k]
+                    acc_sp[k] = a_k if math.isfinite(a_k) else 0.0
+                    x[X_VEL_I + k] = 0.0
+                    vel_sp[k] = 0.0  # no horizontal velocity setpoint (no drag feed-forward for it either)
             # rotor-drag feed-forward at the velocity setpoint (Faessler, Franchi & Scaramuzza, RA-L 2018):
             # without it the integrator has to learn the drag of every cruise speed and unlearn it on arrival
             # The drag acts in the rotor plane (body x–y, k_d) and along the axis (k_z), so it is formed in
@@ -310,6 +320,9 @@ def cascade(
                 acc_sp[0] += r00 * bx_ + r01 * by_ + r02 * bz_
                 acc_sp[1] += r10 * bx_ + r11 * by_ + r12 * bz_
                 acc_sp[2] += r20 * bx_ + r21 * by_ + r22 * bz_
+            if flags & FLAG_ACC_XY:
+                vel_sp[0] = math.nan  # reported as not controlled
+                vel_sp[1] = math.nan
             mass = v[V_MASS]
             f_max = v[V_FORCE_MAX] / mass
             force_flags = acceleration_to_specific_force(

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum, StrEnum
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -29,6 +29,10 @@ class Mode(StrEnum):
     RTL = "rtl"  # climb to the return altitude, fly home, land
     LAND = "land"  # descend where it is and disarm on touchdown
     OFFBOARD = "offboard"  # follow external setpoints (PX4 OFFBOARD, ArduCopter GUIDED)
+    # manual modes flown from MANUAL_CONTROL sticks (issue 15; `sitl.control.manual_input`)
+    ALTITUDE = "altitude"  # sticks: tilt in xy, climb rate in z, altitude held (PX4 ALTCTL, ArduCopter ALT_HOLD)
+    STABILIZED = "stabilized"  # sticks: attitude + throttle curve (PX4 STABILIZED, ArduCopter STABILIZE)
+    ACRO = "acro"  # sticks: body rates + raw throttle (PX4 ACRO, ArduCopter ACRO)
 
 
 class LandedState(IntEnum):
@@ -137,6 +141,15 @@ class Setpoint:
     acceleration: np.ndarray | None = None  # NED m/s²
     yaw: float | None = None  # rad
     yaw_rate: float | None = None  # rad/s
+    # issue 15 (additive): a vector's axis may be NaN = that axis is not controlled (PX4's
+    # trajectory_setpoint), e.g. velocity [vx, vy, NaN] + position [NaN, NaN, z] holds altitude.
+    # SET_ATTITUDE_TARGET (`sitl.control.offboard.attitude_target`): attitude and/or body rates +
+    # PX4's normalised collective thrust 0…1 (None: keep the last one). `yaw_rate` with an
+    # attitude is the yaw-rate feed-forward about world z (PX4 yaw_sp_move_rate); `body_rate`
+    # with an attitude is a body-rate feed-forward (ArduPilot style).
+    attitude: np.ndarray | None = None  # quaternion wxyz, body FRD → NED
+    body_rate: np.ndarray | None = None  # rad/s FRD (NaN axis: 0 rate)
+    thrust: float | None = None  # normalised collective, 0…1 (the actuator command of every rotor)
 
 
 @dataclass(frozen=True)
@@ -259,3 +272,37 @@ class Autopilot(Protocol):
     ) -> np.ndarray: ...  # actuators (mixer channel order, [0, 1]); motor_speeds: ESC telemetry (rad/s) or None
 
     def drain_events(self) -> list[Event]: ...  # everything since the last call, oldest first
+
+
+# --- manual control and attitude offboard (issue 15): optional extensions of `Autopilot` ---------
+
+
+@dataclass(frozen=True)
+class Sticks:
+    """One MANUAL_CONTROL, in PX4's manual_control_setpoint ranges after mavlink_receiver's mapping:
+    x pitch stick (forward +), y roll stick (right +), r yaw stick (right +) in −1…1; z throttle
+    0…1 (MANUAL_CONTROL z 0…1000; PX4 keeps it internally as 2z − 1). `buttons` is buttons |
+    buttons2 << 16. An axis sent as INT16_MAX (MAVLink: "invalid") arrives centred (z = 0.5)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.5
+    r: float = 0.0
+    buttons: int = 0
+
+
+@runtime_checkable
+class SticksInput(Protocol):
+    """An autopilot that flies MANUAL_CONTROL (Position, Altitude, Stabilized, Acro; the arm gesture;
+    stick-loss failsafe). The link calls it only when the autopilot has it; otherwise the message
+    is a counted rejection."""
+
+    def manual_control(self, sticks: Sticks, time_us: int) -> Outcome: ...
+
+
+@runtime_checkable
+class AttitudeOffboard(Protocol):
+    """An autopilot that flies SET_ATTITUDE_TARGET in OFFBOARD (a `Setpoint` with `attitude` and/or
+    `body_rate` and `thrust`). The link calls it only when the autopilot has it."""
+
+    def set_attitude_setpoint(self, setpoint: Setpoint, time_us: int) -> Outcome: ...
