@@ -132,6 +132,35 @@ SPECS: tuple[Spec, ...] = (
          kind="int32"),
     Spec("EKF2_BARO_NOISE", 3.5, 0.01, 15.0, "m", "baro height σ the filter weighs GNSS height against"),
     Spec("EKF2_GPS_P_NOISE", 0.5, 0.01, 10.0, "m", "minimum GNSS position σ (height: 1.5 ×)"),
+    # manual control (issue 15): stick shaping, arm gesture and stick loss (sitl.control.manual_input),
+    # PX4's names and defaults (mc_pos_control / mc_att_control / mc_rate_control / commander params).
+    Spec("MPC_MAN_TILT_MAX", 35.0, 1.0, 90.0, "deg", "maximum tilt from the sticks (Altitude, Stabilized)"),
+    Spec("MPC_MAN_Y_MAX", 150.0, 0.0, 400.0, "deg/s", "yaw rate at full yaw stick (Position, Altitude, Stabilized)"),
+    Spec("MPC_VEL_MANUAL", 10.0, 3.0, 20.0, "m/s", "horizontal speed at full stick in Position mode"),
+    Spec("MPC_HOLD_DZ", 0.1, 0.0, 1.0, "", "stick deadzone of Position and Altitude modes"),
+    Spec("MPC_XY_MAN_EXPO", 0.6, 0.0, 1.0, "", "horizontal stick expo (Position mode)"),
+    Spec("MPC_Z_MAN_EXPO", 0.6, 0.0, 1.0, "", "throttle stick expo (Position and Altitude modes)"),
+    Spec("MPC_YAW_EXPO", 0.6, 0.0, 1.0, "", "yaw stick expo (Position and Altitude modes)"),
+    Spec("MPC_HOLD_MAX_XY", 0.8, 0.0, 3.0, "m/s", "sticks centred: lock the position below this speed"),
+    Spec("MPC_HOLD_MAX_Z", 0.6, 0.0, 3.0, "m/s", "throttle centred: lock the altitude below this climb rate"),
+    Spec("MPC_MANTHR_MIN", 0.08, 0.0, 1.0, "", "minimum collective in Stabilized mode (in the air)"),
+    Spec("MPC_THR_CURVE", 0.0, 0.0, 1.0, "", "Stabilized throttle: 0 hover at mid stick, 1 linear", kind="int32"),
+    Spec("MC_ACRO_R_MAX", 720.0, 0.0, 1800.0, "deg/s", "Acro roll rate at full stick"),
+    Spec("MC_ACRO_P_MAX", 720.0, 0.0, 1800.0, "deg/s", "Acro pitch rate at full stick"),
+    Spec("MC_ACRO_Y_MAX", 540.0, 0.0, 1800.0, "deg/s", "Acro yaw rate at full stick"),
+    Spec("MC_ACRO_EXPO", 0.69, 0.0, 1.0, "", "Acro roll/pitch expo"),
+    Spec("MC_ACRO_EXPO_Y", 0.69, 0.0, 1.0, "", "Acro yaw expo"),
+    Spec("MC_ACRO_SUPEXPO", 0.7, 0.0, 0.95, "", "Acro roll/pitch super-expo"),
+    Spec("MC_ACRO_SUPEXPOY", 0.7, 0.0, 0.95, "", "Acro yaw super-expo"),
+    Spec("MAN_ARM_GESTURE", 1.0, 0.0, 1.0, "", "1: arm/disarm by throttle low + yaw right/left", kind="int32"),
+    Spec("COM_RC_ARM_HYST", 1000.0, 100.0, 1500.0, "ms", "hold the arm/disarm gesture this long", kind="int32"),
+    Spec("COM_RC_LOSS_T", 0.5, 0.0, 35.0, "s", "manual control loss timeout"),
+    Spec("NAV_RCL_ACT", 2.0, 0.0, 6.0, "", "manual control loss action: 0 none, 1 hold, 2 RTL, 3 land, 5 terminate, "
+         "6 disarm", kind="int32"),
+    Spec("COM_RCL_EXCEPT", 0.0, 0.0, 7.0, "", "no stick-loss failsafe in: bit 0 mission, 1 hold, 2 offboard",
+         kind="int32"),
+    Spec("COM_RC_IN_MODE", 3.0, 0.0, 4.0, "", "stick source: 0 RC only, 1 MAVLink only, 2 RC + MAVLink fallback, "
+         "3 first kept, 4 none", kind="int32"),
 )
 
 
