@@ -11,6 +11,10 @@ Clients decode `custom_mode` by the heartbeat's `autopilot` field (docs/ground-s
   from MAVSDK (make_command_ardupilot_mode) and MAVProxy `mode NAME` (pymavlink
   mavutil.set_mode_apm): param1 = CUSTOM_MODE_ENABLED, param2 = mode number. ArduCopter has no
   takeoff or offboard mode: both report GUIDED, and GUIDED requested means OFFBOARD here.
+
+The manual modes (issue 15) — PX4 ALTCTL, STABILIZED, ACRO; ArduCopter ALT_HOLD, STABILIZE, ACRO —
+are always encoded and decoded, but listed in AVAILABLE_MODES only by a codec made with
+`manual=True` (an autopilot that flies sticks, `interface.SticksInput`).
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ PX4_SUB_AUTO_LAND = 6
 
 # ArduCopter mode numbers (ArduCopter/mode.h; pymavlink mode_mapping_acm)
 COPTER_STABILIZE = 0
+COPTER_ACRO = 1
 COPTER_ALT_HOLD = 2
 COPTER_AUTO = 3
 COPTER_GUIDED = 4
@@ -54,6 +59,9 @@ _PX4_MODES: dict[Mode, tuple[int, int]] = {
     Mode.RTL: (PX4_MAIN_AUTO, PX4_SUB_AUTO_RTL),
     Mode.LAND: (PX4_MAIN_AUTO, PX4_SUB_AUTO_LAND),
     Mode.OFFBOARD: (PX4_MAIN_OFFBOARD, 0),
+    Mode.ALTITUDE: (PX4_MAIN_ALTCTL, 0),
+    Mode.STABILIZED: (PX4_MAIN_STABILIZED, 0),
+    Mode.ACRO: (PX4_MAIN_ACRO, 0),
 }
 _PX4_DECODE = {v: k for k, v in _PX4_MODES.items()}
 
@@ -65,6 +73,9 @@ _COPTER_MODES: dict[Mode, int] = {
     Mode.RTL: COPTER_RTL,
     Mode.LAND: COPTER_LAND,
     Mode.OFFBOARD: COPTER_GUIDED,
+    Mode.ALTITUDE: COPTER_ALT_HOLD,
+    Mode.STABILIZED: COPTER_STABILIZE,
+    Mode.ACRO: COPTER_ACRO,
 }
 _COPTER_DECODE: dict[int, Mode] = {
     COPTER_POSHOLD: Mode.POSITION,
@@ -73,6 +84,9 @@ _COPTER_DECODE: dict[int, Mode] = {
     COPTER_AUTO: Mode.MISSION,
     COPTER_RTL: Mode.RTL,
     COPTER_LAND: Mode.LAND,
+    COPTER_ALT_HOLD: Mode.ALTITUDE,
+    COPTER_STABILIZE: Mode.STABILIZED,
+    COPTER_ACRO: Mode.ACRO,
 }
 
 # MAV_STANDARD_MODE of each of our modes (PX4's standard_modes.hpp maps AUTO_LOITER to none)
@@ -84,6 +98,9 @@ _STANDARD: dict[Mode, int] = {
     Mode.RTL: mavlink.MAV_STANDARD_MODE_SAFE_RECOVERY,
     Mode.LAND: mavlink.MAV_STANDARD_MODE_LAND,
     Mode.OFFBOARD: mavlink.MAV_STANDARD_MODE_NON_STANDARD,
+    Mode.ALTITUDE: mavlink.MAV_STANDARD_MODE_ALTITUDE_HOLD,
+    Mode.STABILIZED: mavlink.MAV_STANDARD_MODE_NON_STANDARD,
+    Mode.ACRO: mavlink.MAV_STANDARD_MODE_NON_STANDARD,
 }
 _FROM_STANDARD = {v: k for k, v in _STANDARD.items() if v != mavlink.MAV_STANDARD_MODE_NON_STANDARD}
 
@@ -96,6 +113,9 @@ _NAMES = {
         Mode.RTL: "Return",
         Mode.LAND: "Land",
         Mode.OFFBOARD: "Offboard",
+        Mode.ALTITUDE: "Altitude",
+        Mode.STABILIZED: "Stabilized",
+        Mode.ACRO: "Acro",
     },
     "ardupilot": {
         Mode.POSITION: "POSHOLD",
@@ -104,8 +124,12 @@ _NAMES = {
         Mode.RTL: "RTL",
         Mode.LAND: "LAND",
         Mode.OFFBOARD: "GUIDED",
+        Mode.ALTITUDE: "ALT_HOLD",
+        Mode.STABILIZED: "STABILIZE",
+        Mode.ACRO: "ACRO",
     },
 }
+_MANUAL = (Mode.ALTITUDE, Mode.STABILIZED, Mode.ACRO)
 
 ROTOR_TYPES = {
     3: mavlink.MAV_TYPE_TRICOPTER,
@@ -133,10 +157,11 @@ class AvailableMode:
 class ModeCodec:
     """Our `Mode` ↔ custom_mode / DO_SET_MODE / SET_MODE / standard mode, in one style."""
 
-    def __init__(self, style: str = "px4") -> None:
+    def __init__(self, style: str = "px4", *, manual: bool = False) -> None:
         if style not in STYLES:
             raise ValueError(f"style must be one of {STYLES}, got {style!r}")
         self.style = style
+        self.manual = manual  # list the manual modes in AVAILABLE_MODES (the autopilot flies sticks)
         self.autopilot = mavlink.MAV_AUTOPILOT_PX4 if style == "px4" else mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
 
     def custom_mode(self, mode: Mode) -> int:
@@ -184,12 +209,15 @@ class ModeCodec:
         return [
             AvailableMode(mode, self.standard_mode(mode), self.custom_mode(mode), name)
             for mode, name in _NAMES[self.style].items()
+            if self.manual or mode not in _MANUAL
         ]
 
     def base_mode(self, mode: Mode, armed: bool) -> int:
         """CUSTOM_MODE_ENABLED always, SAFETY_ARMED when armed, and PX4's flags for the mode kind."""
         f = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_STABILIZE_ENABLED
-        if mode == Mode.POSITION:
+        if mode == Mode.ACRO:  # PX4 commander: manual input, no self-levelling
+            f = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        elif mode in (Mode.POSITION, Mode.ALTITUDE, Mode.STABILIZED):
             f |= mavlink.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
         elif mode == Mode.OFFBOARD:
             f |= mavlink.MAV_MODE_FLAG_GUIDED_ENABLED

@@ -20,7 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from sitl.control.interface import Autopilot, Mode, Outcome, Result, Setpoint
+from sitl.control import manual_input, offboard
+from sitl.control.interface import AttitudeOffboard, Autopilot, Mode, Outcome, Result, SticksInput
 from sitl.env.geodesy import Home, geodetic_to_ned, ned_to_geodetic
 
 from .commands import CommandService, autopilot_version
@@ -54,23 +55,7 @@ from .telemetry import (
 M = mavlink
 DEFAULT_EPOCH_UNIX_US = 1_767_225_600 * 1_000_000  # 2026-01-01T00:00:00Z: SYSTEM_TIME = this + sim time
 UID_BASE = 0x4D41_5653_0000  # "MAVS" << 16: AUTOPILOT_VERSION.uid = base + sysid, stable across runs
-_TYPE_IGNORE = {
-    "x": M.POSITION_TARGET_TYPEMASK_X_IGNORE,
-    "y": M.POSITION_TARGET_TYPEMASK_Y_IGNORE,
-    "z": M.POSITION_TARGET_TYPEMASK_Z_IGNORE,
-    "vx": M.POSITION_TARGET_TYPEMASK_VX_IGNORE,
-    "vy": M.POSITION_TARGET_TYPEMASK_VY_IGNORE,
-    "vz": M.POSITION_TARGET_TYPEMASK_VZ_IGNORE,
-    "ax": M.POSITION_TARGET_TYPEMASK_AX_IGNORE,
-    "ay": M.POSITION_TARGET_TYPEMASK_AY_IGNORE,
-    "az": M.POSITION_TARGET_TYPEMASK_AZ_IGNORE,
-}
-LOCAL_SETPOINT_FRAMES = {
-    M.MAV_FRAME_LOCAL_NED,
-    M.MAV_FRAME_LOCAL_OFFSET_NED,
-    M.MAV_FRAME_BODY_NED,
-    M.MAV_FRAME_BODY_OFFSET_NED,
-}
+MANUAL_MODES = (Mode.ALTITUDE, Mode.STABILIZED, Mode.ACRO)  # need an autopilot that flies sticks
 
 log = logging.getLogger("sitl.link")
 
@@ -103,7 +88,7 @@ class GcsVehicle:
         self.sysid = sysid
         self.autopilot = autopilot
         self.style = style
-        self.codec = ModeCodec(style)
+        self.codec = ModeCodec(style, manual=isinstance(autopilot, SticksInput))
         if rotor_count is None:
             rotor_count = int(getattr(vehicle, "rotor_count", 4))
         self.rotor_count = rotor_count
@@ -227,6 +212,8 @@ class GcsVehicle:
         to goto targets) and reported as GUIDED until the stack leaves HOLD/TAKEOFF."""
         self.intended_mode = mode
         ap = self.autopilot
+        if mode in MANUAL_MODES and not isinstance(ap, SticksInput):
+            return Outcome(Result.DENIED, f"{self.codec.name(mode)} mode not supported")
         if self.style != "ardupilot":
             return ap.set_mode(mode)
         if self.custom_mode() == self.codec.custom_mode(mode):
@@ -318,14 +305,11 @@ class GcsVehicle:
         if kind == "REQUEST_DATA_STREAM":
             self._request_data_stream(msg, link_id)
             return []
-        if kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT"):
+        if kind in ("SET_POSITION_TARGET_LOCAL_NED", "SET_POSITION_TARGET_GLOBAL_INT", "SET_ATTITUDE_TARGET"):
             self._offboard(msg, time_us)
             return []
-        if kind == "SET_ATTITUDE_TARGET":
-            self.rejections.reject("SET_ATTITUDE_TARGET unsupported")
-            return []
         if kind == "MANUAL_CONTROL":
-            self.rejections.reject("MANUAL_CONTROL ignored")
+            self._manual_control(msg, time_us)
             return []
         self.ignored.add(f"unhandled {kind}")
         return []
@@ -413,75 +397,48 @@ class GcsVehicle:
                 streams.set_interval(mid, -1)
 
     def _offboard(self, msg: Message, time_us: int) -> None:
-        """SET_POSITION_TARGET_* → Setpoint: a vector is set when its type_mask axes are all used
-        and finite (NaN = unset); a partly masked vector is refused (counted) and left unset."""
-        mask = int(msg.type_mask)
-        frame = int(msg.coordinate_frame)
-        here = self.position()
-        yaw_now = 0.0 if self.snapshot is None else self.snapshot.euler[2]
-
-        def group(names: tuple[str, str, str], values: tuple[float, float, float]) -> np.ndarray | None:
-            used = [not mask & _TYPE_IGNORE[n] for n in names]
-            if not any(used):
-                return None
-            if not all(used):
-                self.rejections.reject("setpoint with a partly masked vector", str(mask))
-                return None
-            v = np.array(values, dtype=float)
-            return v if np.all(np.isfinite(v)) else None
-
-        if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
-            if frame not in LOCAL_SETPOINT_FRAMES:
-                self.rejections.reject("setpoint frame unsupported", str(frame))
-                return
-            pos = group(("x", "y", "z"), (msg.x, msg.y, msg.z))
-            body = frame in (M.MAV_FRAME_BODY_NED, M.MAV_FRAME_BODY_OFFSET_NED)
-            c, s = math.cos(yaw_now), math.sin(yaw_now)
-
-            def rot(v: np.ndarray | None) -> np.ndarray | None:
-                return None if v is None or not body else np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
-
-            if pos is not None and frame != M.MAV_FRAME_LOCAL_NED:
-                if here is None:
-                    self.rejections.reject("relative setpoint before any position")
-                    return
-                pos = here + (rot(pos) if body else pos)
-            vel = group(("vx", "vy", "vz"), (msg.vx, msg.vy, msg.vz))
-            acc = group(("ax", "ay", "az"), (msg.afx, msg.afy, msg.afz))
-            if body:
-                vel, acc = rot(vel), rot(acc)
-        else:
-            if frame in (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL):
-                base = self.origin.altitude_m
-            elif frame in (M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT):
-                base = self.home_alt_msl()
-            else:
-                self.rejections.reject("setpoint frame unsupported", str(frame))
-                return
-            pos = group(("x", "y", "z"), (msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt))
-            if pos is not None:
-                if abs(pos[0]) > 90 or abs(pos[1]) > 180:
-                    self.rejections.reject("setpoint latitude/longitude out of range")
-                    return
-                ned = geodetic_to_ned(pos[0], pos[1], self.origin.altitude_m, self.origin)
-                pos = np.array([float(ned[0]), float(ned[1]), self.origin.altitude_m - (base + pos[2])])
-            vel = group(("vx", "vy", "vz"), (msg.vx, msg.vy, msg.vz))
-            acc = group(("ax", "ay", "az"), (msg.afx, msg.afy, msg.afz))
-        if mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET:
-            acc = None
-        yaw = None if mask & M.POSITION_TARGET_TYPEMASK_YAW_IGNORE or not math.isfinite(msg.yaw) else float(msg.yaw)
-        yaw_rate = (
-            None
-            if mask & M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE or not math.isfinite(msg.yaw_rate)
-            else float(msg.yaw_rate)
+        """SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT / SET_ATTITUDE_TARGET, decoded by
+        `sitl.control.offboard` (PX4's type_mask matrix); every refusal counted with its reason.
+        Attitude targets go to `AttitudeOffboard.set_attitude_setpoint` when the autopilot has it."""
+        snap = self.snapshot
+        decoded = offboard.decode(
+            msg,
+            self.position(),
+            0.0 if snap is None else float(snap.euler[2]),
+            self.origin,
+            float(self.autopilot.home[2]),
+            rate_feedforward="body" if self.style == "ardupilot" else "yaw",
         )
-        if pos is None and vel is None and acc is None and yaw is None and yaw_rate is None:
-            self.rejections.reject("setpoint with nothing to control", str(mask))
+        if isinstance(decoded, offboard.Refusal):
+            self.rejections.reject(decoded.reason, decoded.detail)
             return
-        sp = Setpoint(position=pos, velocity=vel, acceleration=acc, yaw=yaw, yaw_rate=yaw_rate)
-        outcome = self.autopilot.set_offboard_setpoint(sp, time_us)
+        if msg.get_type() == "SET_ATTITUDE_TARGET":
+            if not isinstance(self.autopilot, AttitudeOffboard):
+                self.rejections.reject("SET_ATTITUDE_TARGET unsupported by the autopilot")
+                return
+            outcome = self.autopilot.set_attitude_setpoint(decoded, time_us)
+        else:
+            outcome = self.autopilot.set_offboard_setpoint(decoded, time_us)
         if not outcome.accepted:
             self.rejections.reject("setpoint refused", outcome.reason)
+
+    def _manual_control(self, msg: Message, time_us: int) -> None:
+        """MANUAL_CONTROL → `Sticks` (`manual_input.sticks_from_message`, PX4's scaling) →
+        `SticksInput.manual_control` when the autopilot has it. PX4 takes it only when `target` is
+        its own system id (no broadcast)."""
+        if int(msg.target) != self.sysid:
+            self.ignored.add("MANUAL_CONTROL for another system")
+            return
+        sticks = manual_input.sticks_from_message(msg)
+        if isinstance(sticks, offboard.Refusal):
+            self.rejections.reject(sticks.reason, sticks.detail)
+            return
+        if not isinstance(self.autopilot, SticksInput):
+            self.rejections.reject("MANUAL_CONTROL unsupported by the autopilot")
+            return
+        outcome = self.autopilot.manual_control(sticks, time_us)
+        if not outcome.accepted:
+            self.rejections.reject("manual control refused", outcome.reason)
 
     # ---- output -----------------------------------------------------------------------------
 
