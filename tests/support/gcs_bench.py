@@ -24,6 +24,7 @@ from sitl.control.interface import (
     Parameter,
     Result,
     Setpoint,
+    Sticks,
 )
 from sitl.env.geodesy import Home
 from sitl.link.gcs import GcsVehicle, VehicleSnapshot
@@ -197,6 +198,23 @@ class FakeAutopilot:
         return out
 
 
+class SticksAutopilot(FakeAutopilot):
+    """A fake that also flies sticks and attitude targets (interface.SticksInput, AttitudeOffboard)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.sticks: list[tuple[Sticks, int]] = []
+        self.attitudes: list[tuple[Setpoint, int]] = []
+
+    def manual_control(self, sticks: Sticks, time_us: int) -> Outcome:
+        self.sticks.append((sticks, time_us))
+        return self._do("manual_control")
+
+    def set_attitude_setpoint(self, setpoint: Setpoint, time_us: int) -> Outcome:
+        self.attitudes.append((setpoint, time_us))
+        return self._do("set_attitude_setpoint")
+
+
 HOME = Home()
 
 
@@ -272,8 +290,8 @@ def on_wire(replies: list[tuple[int, Any]], sysid: int = 1) -> list[tuple[int, A
 class Bench:
     """A GcsVehicle over a FakeAutopilot on link 0, with send/tick helpers that go over the wire."""
 
-    def __init__(self, style: str = "px4", sysid: int = 1, **kw: Any) -> None:
-        self.ap = FakeAutopilot()
+    def __init__(self, style: str = "px4", sysid: int = 1, *, sticks: bool = False, **kw: Any) -> None:
+        self.ap = SticksAutopilot() if sticks else FakeAutopilot()
         self.v = GcsVehicle(sysid, self.ap, style=style, **kw)
         self.v.add_link(LINK)
         self.sysid = sysid

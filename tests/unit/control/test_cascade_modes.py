@@ -132,7 +132,8 @@ def test_acceleration_xy_rows_fly_the_acceleration_and_hold_altitude() -> None:
     sp[cascade.S_ACCEL : cascade.S_ACCEL + 3] = (1.0, 0.0, 0.0)
     loop.run(2.0)
     v = loop.truth.velocity[0]
-    assert 1.1 < v[0] < 2.1 and abs(v[1]) < 0.2  # 2 m/s less the rotor drag and abs(loop.truth.position[0, 2] + 30.0) < 0.3
+    assert 1.1 < v[0] < 2.1 and abs(v[1]) < 0.2  # 2 m/s less the rotor drag
+    assert abs(loop.truth.position[0, 2] + 30.0) < 0.3
 
 
 def test_rows_without_the_new_flags_ignore_the_new_columns_bit_for_bit() -> None:

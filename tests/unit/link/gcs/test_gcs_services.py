@@ -147,14 +147,18 @@ def test_offboard_global_int() -> None:
 def test_offboard_refusals_are_counted_not_raised() -> None:
     b = Bench()
     b.send(_local(IGNORE_VEL | IGNORE_ACC | IGNORE_YAW | IGNORE_YAW_RATE | 0b100, x=1.0, y=1.0))  # z masked only
+    sp, _ = b.ap.setpoints[-1]
+    assert np.array_equal(sp.position, [1.0, 1.0, NAN], equal_nan=True)  # per axis, as PX4 (z free)
     b.send(_local(IGNORE_POS | IGNORE_VEL | IGNORE_ACC | IGNORE_YAW | IGNORE_YAW_RATE))  # nothing
+    b.send(_local(IGNORE_POS | IGNORE_VEL | IGNORE_ACC))  # yaw alone: nothing for PX4 either
     b.send(_local(IGNORE_VEL, M.MAV_FRAME_LOCAL_FRD))
     b.send(M.MAVLink_set_attitude_target_message(0, 1, 1, 0, [1, 0, 0, 0], 0, 0, 0, 0.5))
     b.send(M.MAVLink_manual_control_message(1, 0, 0, 500, 0, 0))
     c = b.v.rejections.counts
-    assert c["setpoint with a partly masked vector"] == 1 and c["setpoint with nothing to control"] == 2
+    assert c["setpoint with nothing to control"] == 2
     assert c["setpoint frame unsupported"] == 1
-    assert c["SET_ATTITUDE_TARGET unsupported"] == 1 and c["MANUAL_CONTROL ignored"] == 1
+    assert c["SET_ATTITUDE_TARGET unsupported by the autopilot"] == 1
+    assert c["MANUAL_CONTROL unsupported by the autopilot"] == 1
 
 
 def test_garbage_messages_never_raise_and_are_counted() -> None:
