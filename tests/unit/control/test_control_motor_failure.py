@@ -268,9 +268,10 @@ def test_parameters_appended_at_the_end() -> None:
     assert names[first : first + 5] == [
         "FD_ACT_EN", "FD_ACT_MOT_THR", "FD_ACT_MOT_TOUT", "FD_ACT_MOT_SPD", "CA_FAILURE_MODE"
     ]  # fmt: skip
-    assert names[first + 5 :] == ["EKF2_HGT_REF", "EKF2_BARO_NOISE", "EKF2_GPS_P_NOISE"]  # appended later still
+    assert names[first + 5 : first + 8] == ["EKF2_HGT_REF", "EKF2_BARO_NOISE", "EKF2_GPS_P_NOISE"]  # appended later
+    assert names[first + 8] == "MPC_MAN_TILT_MAX"  # and then the manual-control block (issue 15)
     table = ParameterTable()
-    assert table.index_of("BAT_EMERGEN_THR") == len(table) - 9
+    assert table.index_of("BAT_EMERGEN_THR") == first - 1 == 58
     assert table["CA_FAILURE_MODE"] == 1.0 and table["FD_ACT_MOT_TOUT"] == 100.0
     assert not table.set("CA_FAILURE_MODE", 2.0).accepted
 
