@@ -246,23 +246,6 @@ def cascade(
                     rate_sp[k] = r_k if math.isfinite(r_k) else 0.0
             else:
                 qd = _attitude_setpoint(sp, q)
-                attitude_to_rate(
-                    q,
-                    qd,
-                    sp[S_YAW_RATE],
-                    g[G_ROLL_P],
-                    g[G_PITCH_P],
-                    g[G_YAW_P],
-                    g[G_YAW_WEIGHT],
-                    g[G_RATE_MAX_RP],
-                    g[G_RATE_MAX_YAW],
-                    rate_sp,
-                )
-                if flags & FLAG_RATE_FF:
-                    for k in range(3):
-                        r_k = sp[S_BODY_RATE + k]
-                        if math.isfinite(r_k):
-                            rate_sp[k] += r_k
         else:
             # position → velocity → acceleration → specific force
             position_to_velocity(
@@ -328,11 +311,16 @@ def cascade(
             force_flags = acceleration_to_specific_force(
                 acc_sp, v[V_GRAVITY], g[G_TILT_MAX], g[G_THR_MIN] * f_max, g[G_THR_MAX] * f_max, force
             )
-            # thrust vector + yaw → attitude → rate
+            # thrust vector + yaw → attitude
             yaw = sp[S_YAW]
             if not math.isfinite(yaw):
                 yaw = yaw_of(q[0], q[1], q[2], q[3])
             qd = thrust_to_attitude(force[0], force[1], force[2], yaw)
+            # collective: the specific force projected on the current thrust axis (Lee et al. 2010)
+            bx, by, bz = body_z(q[0], q[1], q[2], q[3])
+            collective = mass * max(-(force[0] * bx + force[1] * by + force[2] * bz), 0.0)
+        if not rates_mode:
+            # attitude → rate (the position path's thrust vector + yaw, or the attitude row's own)
             attitude_to_rate(
                 q,
                 qd,
@@ -345,9 +333,11 @@ def cascade(
                 g[G_RATE_MAX_YAW],
                 rate_sp,
             )
-            # collective: the specific force projected on the current thrust axis (Lee et al. 2010)
-            bx, by, bz = body_z(q[0], q[1], q[2], q[3])
-            collective = mass * max(-(force[0] * bx + force[1] * by + force[2] * bz), 0.0)
+            if attitude_mode and flags & FLAG_RATE_FF:
+                for k in range(3):
+                    r_k = sp[S_BODY_RATE + k]
+                    if math.isfinite(r_k):
+                        rate_sp[k] += r_k
         rate_gains = g[G_RATE : G_RATE + 12].reshape((3, 4))
         rate_to_acceleration(
             rate_sp,

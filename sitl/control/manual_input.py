@@ -322,22 +322,22 @@ class ArmGesture:
         centred = abs(pitch) < 0.1 and abs(roll) < 0.1
         low = throttle < -0.8
         hold_us = int(p["COM_RC_ARM_HYST"]) * 1000
-        result = NO_GESTURE
-        if centred and low and yaw > 0.8:
-            self.arm_since = time_us if self.arm_since is None else self.arm_since
-            if not self.arm_fired and time_us - self.arm_since >= hold_us:
-                self.arm_fired = True
-                result = ARM
-        else:
-            self.arm_since, self.arm_fired = None, False
-        if centred and low and yaw < -0.8:
-            self.disarm_since = time_us if self.disarm_since is None else self.disarm_since
-            if not self.disarm_fired and time_us - self.disarm_since >= hold_us:
-                self.disarm_fired = True
-                result = DISARM
-        else:
-            self.disarm_since, self.disarm_fired = None, False
-        return result
+        self.arm_since, self.arm_fired, arm = _held(centred and low and yaw > 0.8, self.arm_since, self.arm_fired,
+                                                    time_us, hold_us)  # fmt: skip
+        self.disarm_since, self.disarm_fired, disarm = _held(centred and low and yaw < -0.8, self.disarm_since,
+                                                             self.disarm_fired, time_us, hold_us)  # fmt: skip
+        return ARM if arm else DISARM if disarm else NO_GESTURE
+
+
+def _held(active: bool, since: int | None, fired: bool, time_us: int, hold_us: int) -> tuple[int | None, bool, bool]:
+    """PX4's systemlib::Hysteresis (false → true after `hold_us`), firing once per hold:
+    (since, fired, fires now)."""
+    if not active:
+        return None, False, False
+    since = time_us if since is None else since
+    if not fired and time_us - since >= hold_us:
+        return since, True, True
+    return since, fired, False
 
 
 MANUAL_MODES = ("position", "altitude", "stabilized", "acro")  # `interface.Mode` values flown from sticks
