@@ -21,6 +21,8 @@ ORIGIN = Home()
 MAVSDK_POSITION_NED = (1 << 3) | (1 << 4) | (1 << 5) | (1 << 6) | (1 << 7) | (1 << 8) | (1 << 11)
 MAVSDK_VELOCITY_NED = 0b111 | (1 << 6) | (1 << 7) | (1 << 8) | (1 << 11)
 MAVSDK_POSITION_VELOCITY_NED = (1 << 6) | (1 << 7) | (1 << 8) | (1 << 11)
+MAVSDK_POSITION_VELOCITY_ACCELERATION_NED = 1 << 11
+MAVSDK_POSITION_GLOBAL = MAVSDK_POSITION_NED  # send_position_global: the same bits, GLOBAL_* frames
 MAVSDK_ACCELERATION_NED = 0b111111 | (1 << 10) | (1 << 11)
 MAVSDK_VELOCITY_BODY = 0b111 | (1 << 6) | (1 << 7) | (1 << 8) | (1 << 10)
 MAVSDK_ATTITUDE = 0b111
@@ -86,6 +88,24 @@ def test_mavsdk_set_position_velocity_ned() -> None:
     msg = local(MAVSDK_POSITION_VELOCITY_NED, x=5, y=0, z=-10, vx=1, vy=0, vz=0, yaw=0.2)
     sp = ok(offboard.position_target_local(msg, HERE, 0.0))
     assert same(sp.position, [5, 0, -10]) and same(sp.velocity, [1, 0, 0]) and sp.acceleration is None
+
+
+def test_mavsdk_set_position_velocity_acceleration_ned() -> None:
+    msg = local(MAVSDK_POSITION_VELOCITY_ACCELERATION_NED, x=1, y=2, z=-3, vx=0.5, afx=0.1, afz=-0.2, yaw=0.3)
+    sp = ok(offboard.position_target_local(msg, HERE, 0.0))
+    assert same(sp.position, [1, 2, -3]) and same(sp.velocity, [0.5, 0, 0]) and same(sp.acceleration, [0.1, 0, -0.2])
+    assert sp.yaw == pytest.approx(0.3) and sp.yaw_rate is None
+
+
+@pytest.mark.parametrize(
+    "frame", [M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT]
+)  # MAVSDK's AltitudeType Amsl, RelHome, Agl
+def test_mavsdk_set_position_global(frame: int) -> None:
+    lat, lon, _ = ned_to_geodetic(np.array([-12.0, 7.0, 0.0]), ORIGIN)
+    sp = ok(offboard.position_target_global(glob(MAVSDK_POSITION_GLOBAL, frame, float(lat), float(lon), 20.0, yaw=1.2),
+                                            ORIGIN, 0.0))  # fmt: skip
+    assert sp.position[:2] == pytest.approx([-12.0, 7.0], abs=0.02) and sp.yaw == pytest.approx(1.2)
+    assert sp.velocity is None and sp.acceleration is None
 
 
 def test_mavsdk_set_acceleration_ned() -> None:
