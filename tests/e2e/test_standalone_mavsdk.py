@@ -13,12 +13,15 @@ import math
 
 import numpy as np
 import pytest
+from mavsdk_session import connect as _connect
+from mavsdk_session import first as _first
+from mavsdk_session import until as _until
+from mavsdk_session import wait_truth as _wait_truth
 from standalone_helpers import altitude, horizontal_distance, sim_sleep, standalone, truth_ned
 
 from sitl.env.geodesy import ned_to_geodetic
 
 mavsdk = pytest.importorskip("mavsdk")
-from mavsdk.asyncio import ComponentType, Configuration, Mavsdk  # noqa: E402
 from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.mission import MissionAsync  # noqa: E402
 from mavsdk.asyncio.plugins.param import ParamAsync  # noqa: E402
@@ -29,36 +32,6 @@ from mavsdk.plugins.telemetry import LandedState  # noqa: E402
 SQUARE_NED = [(15.0, 0.0), (15.0, 15.0), (0.0, 15.0), (0.0, 0.0)]
 ACCEPTANCE_M = 2.0
 TAKEOFF_M = 10.0
-
-
-async def _first(generator, timeout: float = 10.0):
-    async def take():
-        async for value in generator:
-            return value
-
-    return await asyncio.wait_for(take(), timeout)
-
-
-async def _until(generator, predicate, timeout: float, what: str):
-    async def take():
-        async for value in generator:
-            if predicate(value):
-                return value
-
-    try:
-        return await asyncio.wait_for(take(), timeout)
-    except TimeoutError:
-        raise AssertionError(f"MAVSDK: timed out after {timeout:g} s waiting for {what}") from None
-
-
-async def _connect(port: int):
-    config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
-    m = Mavsdk(config)
-    await m.__aenter__()
-    await m.add_any_connection(f"udpin://127.0.0.1:{port}")
-    system = await m.first_autopilot(timeout_s=60)  # mavsdk_server starts, the vehicle loads its kernels
-    assert system is not None, "MAVSDK found no autopilot within 60 s"
-    return m, system
 
 
 def test_mavsdk_flies_takeoff_mission_rtl_land() -> None:
@@ -198,13 +171,3 @@ def test_mavsdk_goto_offboard_and_land() -> None:
 
         asyncio.run(asyncio.wait_for(fly(), 240))
         assert horizontal_distance(truth_ned(vehicle), np.array([-4.0, 3.0, 0.0])) < 1.0
-
-
-async def _wait_truth(vehicle, target: np.ndarray, within_m: float, timeout: float) -> None:
-    loop = asyncio.get_running_loop()
-    end = loop.time() + timeout
-    while loop.time() < end:
-        if np.linalg.norm(truth_ned(vehicle) - target) < within_m:
-            return
-        await asyncio.sleep(0.1)
-    raise AssertionError(f"truth {truth_ned(vehicle).round(2)} never came within {within_m} m of {target}")
