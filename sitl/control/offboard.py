@@ -235,3 +235,18 @@ def decode(
     if kind == "SET_ATTITUDE_TARGET":
         return attitude_target(msg, rate_feedforward)
     return Refusal("not a setpoint message", kind)
+
+
+# PX4 commander COM_OBL_RC_ACT (v1.14 failsafe framework, `Failsafe::fromOfflossActParam`): what
+# offboard setpoint loss (COM_OF_LOSS_T) switches to while manual control is available.
+OFFBOARD_LOSS_MODES = ("position", "altitude", "stabilized", "rtl", "land", "hold", "terminate", "disarm")
+
+
+def offboard_loss_action(sticks_available: bool, com_obl_rc_act: float) -> str:
+    """The mode (an `interface.Mode` value) or "terminate"/"disarm" to take on offboard loss: with
+    sticks in use, COM_OBL_RC_ACT's (2, PX4's Manual, flown as Stabilized); without, "hold" — what the
+    stack has done since before issue 15 (PX4 falls back through the modes it can still run)."""
+    if not sticks_available:
+        return "hold"
+    i = int(com_obl_rc_act)
+    return OFFBOARD_LOSS_MODES[i] if 0 <= i < len(OFFBOARD_LOSS_MODES) else "hold"

@@ -161,6 +161,8 @@ SPECS: tuple[Spec, ...] = (
          kind="int32"),
     Spec("COM_RC_IN_MODE", 3.0, 0.0, 4.0, "", "stick source: 0 RC only, 1 MAVLink only, 2 RC + MAVLink fallback, "
          "3 first kept, 4 none", kind="int32"),
+    Spec("COM_OBL_RC_ACT", 0.0, 0.0, 7.0, "", "offboard loss with sticks: 0 position, 1 altitude, 2 manual (as "
+         "stabilized), 3 RTL, 4 land, 5 hold, 6 terminate, 7 disarm", kind="int32"),
 )
 
 

@@ -287,3 +287,11 @@ def test_decode_dispatches_by_type() -> None:
     assert ok(offboard.decode(attitude(MAVSDK_ATTITUDE), HERE, 0.0, ORIGIN, 0.0)).attitude is not None
     heartbeat = M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3)
     assert refused(offboard.decode(heartbeat, HERE, 0.0, ORIGIN, 0.0)) == "not a setpoint message"
+
+
+def test_offboard_loss_action() -> None:
+    assert offboard.offboard_loss_action(False, 0.0) == "hold"
+    assert [offboard.offboard_loss_action(True, float(i)) for i in (0, 1, 2, 3, 4, 5)] == [
+        "position", "altitude", "stabilized", "rtl", "land", "hold"
+    ]  # fmt: skip
+    assert offboard.offboard_loss_action(True, 9.0) == "hold"
