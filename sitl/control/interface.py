@@ -282,13 +282,15 @@ class Sticks:
     """One MANUAL_CONTROL, in PX4's manual_control_setpoint ranges after mavlink_receiver's mapping:
     x pitch stick (forward +), y roll stick (right +), r yaw stick (right +) in −1…1; z throttle
     0…1 (MANUAL_CONTROL z 0…1000; PX4 keeps it internally as 2z − 1). `buttons` is buttons |
-    buttons2 << 16. An axis sent as INT16_MAX (MAVLink: "invalid") arrives centred (z = 0.5)."""
+    buttons2 << 16. An axis sent as INT16_MAX (MAVLink: "invalid") arrives centred (z = 0.5).
+    `source` is the sending system id (COM_RC_IN_MODE's "first kept": `manual_input.StickSelector`)."""
 
     x: float = 0.0
     y: float = 0.0
     z: float = 0.5
     r: float = 0.0
     buttons: int = 0
+    source: int = 0
 
 
 @runtime_checkable

@@ -95,9 +95,9 @@ def superexpo(value: float, e: float, g: float) -> float:
 # --- MANUAL_CONTROL --------------------------------------------------------------------------------
 
 
-def sticks_from_message(msg: object) -> Sticks | Refusal:
-    """MANUAL_CONTROL → `Sticks` (PX4 mavlink_receiver's scaling). x, y, r must be in ±1000 and z
-    in 0…1000 (PX4's throttle convention); INT16_MAX marks an axis invalid: centred."""
+def sticks_from_message(msg: object, source: int = 0) -> Sticks | Refusal:
+    """MANUAL_CONTROL → `Sticks` (PX4 mavlink_receiver's scaling) from system `source`. x, y, r must
+    be in ±1000 and z in 0…1000 (PX4's throttle convention); INT16_MAX marks an axis invalid: centred."""
     raw: dict[str, int | None] = {}
     for name, low in (("x", -1000), ("y", -1000), ("z", 0), ("r", -1000)):
         v = int(getattr(msg, name))
@@ -113,7 +113,8 @@ def sticks_from_message(msg: object) -> Sticks | Refusal:
         v = raw[name]
         return centre if v is None else v / 1000.0
 
-    return Sticks(x=axis("x", 0.0), y=axis("y", 0.0), z=axis("z", 0.5), r=axis("r", 0.0), buttons=buttons)
+    return Sticks(x=axis("x", 0.0), y=axis("y", 0.0), z=axis("z", 0.5), r=axis("r", 0.0), buttons=buttons,
+                  source=source)  # fmt: skip
 
 
 def stick_positions(sticks: Sticks) -> tuple[float, float, float, float]:

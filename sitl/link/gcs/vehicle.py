@@ -429,7 +429,7 @@ class GcsVehicle:
         if int(msg.target) != self.sysid:
             self.ignored.add("MANUAL_CONTROL for another system")
             return
-        sticks = manual_input.sticks_from_message(msg)
+        sticks = manual_input.sticks_from_message(msg, int(msg.get_srcSystem()))
         if isinstance(sticks, offboard.Refusal):
             self.rejections.reject(sticks.reason, sticks.detail)
             return

@@ -39,8 +39,8 @@ def test_functions_hpp_expo_deadzone_superexpo() -> None:
 
 
 def test_manual_control_message_scaling_and_refusals() -> None:
-    s = manual_input.sticks_from_message(M.MAVLink_manual_control_message(1, 500, -250, 1000, -1000, 0b101, 1))
-    assert s == Sticks(x=0.5, y=-0.25, z=1.0, r=-1.0, buttons=0b101 | 1 << 16)
+    s = manual_input.sticks_from_message(M.MAVLink_manual_control_message(1, 500, -250, 1000, -1000, 0b101, 1), 7)
+    assert s == Sticks(x=0.5, y=-0.25, z=1.0, r=-1.0, buttons=0b101 | 1 << 16, source=7)
     invalid = manual_input.sticks_from_message(M.MAVLink_manual_control_message(1, 32767, 0, 32767, 32767, 0))
     assert invalid == Sticks(x=0.0, y=0.0, z=0.5, r=0.0)
     for fields, detail in (((1001, 0, 500, 0), "x = 1001"), ((0, 0, -1, 0), "z = -1"), ((0, -1001, 0, 0), "y")):

@@ -28,7 +28,7 @@ def test_manual_control_reaches_an_autopilot_that_flies_sticks() -> None:
     b = Bench(sticks=True)
     b.t = 1_000
     b.send(M.MAVLink_manual_control_message(1, 250, -500, 750, 1000, 3))
-    assert b.ap.sticks == [(Sticks(x=0.25, y=-0.5, z=0.75, r=1.0, buttons=3), 1_000)]  # type: ignore[attr-defined]
+    assert b.ap.sticks == [(Sticks(x=0.25, y=-0.5, z=0.75, r=1.0, buttons=3, source=255), 1_000)]  # type: ignore[attr-defined]
     assert not b.v.rejections.counts
 
 
