@@ -259,3 +259,25 @@ class Autopilot(Protocol):
     ) -> np.ndarray: ...  # actuators (mixer channel order, [0, 1]); motor_speeds: ESC telemetry (rad/s) or None
 
     def drain_events(self) -> list[Event]: ...  # everything since the last call, oldest first
+
+
+# --- geofence and rally points (issue 15) -----------------------------------------------------
+# Optional: an `Autopilot` that also has these is handed the parsed fence and rally points by the
+# link (which calls them only when present, `getattr(autopilot, "upload_fence", None)`), so an
+# autopilot without them keeps working. `sitl.control.geofence` parses, checks and describes them.
+
+from typing import TYPE_CHECKING  # noqa: E402  (kept in this block so that it merges alone)
+
+if TYPE_CHECKING:
+    from sitl.control.geofence import Fence
+
+
+class FenceAutopilot(Protocol):
+    """The fence/rally side of an `Autopilot` (PX4 navigator geofence and RTL safe points)."""
+
+    def upload_fence(self, fence: Fence) -> Outcome: ...  # replaces the fence; an empty Fence() clears it
+
+    def upload_rally(self, points: np.ndarray) -> Outcome: ...  # (M, 3) NED rally points; (0, 3) clears
+
+    @property
+    def fence_breached(self) -> bool: ...  # a fence rule is broken now (SYS_STATUS GEOFENCE health)

@@ -132,6 +132,17 @@ SPECS: tuple[Spec, ...] = (
          kind="int32"),
     Spec("EKF2_BARO_NOISE", 3.5, 0.01, 15.0, "m", "baro height σ the filter weighs GNSS height against"),
     Spec("EKF2_GPS_P_NOISE", 0.5, 0.01, 10.0, "m", "minimum GNSS position σ (height: 1.5 ×)"),
+    # geofence and rally (issue 15): PX4 navigator geofence_params.c and rtl_params.yaml, PX4's
+    # defaults; read by sitl.control.geofence and sitl.control.rally
+    Spec("GF_ACTION", 2.0, 0.0, 5.0, "", "fence breach: 0 none, 1 warning, 2 hold, 3 return, 4 terminate (here: "
+         "disarm), 5 land", kind="int32"),
+    Spec("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "m", "max horizontal distance from home (0: no limit)"),
+    Spec("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "max height above home (0: no limit)"),
+    Spec("GF_PREDICT", 0.0, 0.0, 1.0, "", "1: check the braking point ahead, not the position (PX4 1.14/1.15)",
+         kind="int32"),
+    Spec("GF_SOURCE", 0.0, 0.0, 1.0, "", "fence position source: 0 the estimate, 1 GNSS", kind="int32"),
+    Spec("RTL_TYPE", 0.0, 0.0, 6.0, "", "return destination: 0 home or rally point, 1 mission landing or rally, "
+         "3 closest, 5 rally only (2, 4: home; 6: as 0)", kind="int32"),
 )
 
 

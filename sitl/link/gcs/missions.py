@@ -5,8 +5,11 @@ MISSION_REQUEST with UNSUPPORTED and fails) → MISSION_ITEM_INT (or a legacy MI
 as is) → after the last, MISSION_ACK. A request that gets no answer is repeated after
 `timeout_us`; after `retries` repeats the transfer ends with MISSION_ACK OPERATION_CANCELLED. Type 0
 goes to `Autopilot.upload_mission` (its Outcome decides the ACK); fence (1) and rally (2) items are
-stored here. Download: REQUEST_LIST → COUNT → items on MISSION_REQUEST_INT / MISSION_REQUEST,
-stateless, so a client that never sends the final ACK (MAVProxy) leaves nothing hanging.
+stored here, after `sitl.control.geofence.parse_fence` / `parse_rally` accepted them (a refusal is
+ACKed with the MAV_MISSION_RESULT it names, as PX4 would answer), and handed to the autopilot's
+`upload_fence` / `upload_rally` (`sitl.control.interface.FenceAutopilot`) when it has them.
+Download: REQUEST_LIST → COUNT → items on MISSION_REQUEST_INT / MISSION_REQUEST, stateless, so a
+client that never sends the final ACK (MAVProxy) leaves nothing hanging.
 CLEAR_ALL → ACK; SET_CURRENT → MISSION_CURRENT.
 
 MISSION_ITEM_INT coordinates: global frames carry degrees × 1e7, local frames metres × 1e4,
@@ -19,7 +22,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sitl.control.interface import Autopilot, MissionItem
+import numpy as np
+
+from sitl.control.geofence import Fence, Refusal, parse_fence, parse_rally
+from sitl.control.interface import ACCEPTED, Autopilot, MissionItem, Outcome
+from sitl.env.geodesy import Home
 from sitl.rejections import Rejections
 
 from .common import Context, Message, mavlink
@@ -46,13 +53,22 @@ class MissionService:
     """Mission, fence and rally transfers of one vehicle."""
 
     def __init__(
-        self, autopilot: Autopilot, rejections: Rejections, *, timeout_us: int = 500_000, retries: int = 5
+        self,
+        autopilot: Autopilot,
+        rejections: Rejections,
+        *,
+        timeout_us: int = 500_000,
+        retries: int = 5,
+        origin: Home | None = None,
     ) -> None:
         self.autopilot = autopilot
+        self.origin = origin or Home()  # the NED origin fence and rally items are converted about
         self.rejections = rejections
         self.timeout_us = timeout_us
         self.retries = retries
         self.stored: dict[int, list[MissionItem]] = {M.MAV_MISSION_TYPE_FENCE: [], M.MAV_MISSION_TYPE_RALLY: []}
+        self.fence = Fence()  # the stored fence items, parsed
+        self.rally = np.zeros((0, 3))  # the stored rally points, NED
         self._upload: _Upload | None = None
         # the upload just finished: (partner, mission_type, last seq, result), to ACK a repeated last item
         self._finished: tuple[tuple[int, int], int, int, int] | None = None
@@ -136,8 +152,29 @@ class MissionService:
                 self.rejections.reject("mission refused by the autopilot", outcome.reason)
                 return M.MAV_MISSION_ERROR
             return M.MAV_MISSION_ACCEPTED
+        home = np.asarray(self.autopilot.home, dtype=float)
+        parsed = (parse_fence if mission_type == M.MAV_MISSION_TYPE_FENCE else parse_rally)(items, self.origin, home)
+        if isinstance(parsed, Refusal):
+            self.refusals.append(parsed.reason)
+            self.rejections.reject("fence or rally refused", parsed.reason)
+            return int(parsed.result)
+        outcome = self._hand_over(mission_type, parsed)
+        if not outcome.accepted:
+            self.refusals.append(outcome.reason or "Fence refused")
+            self.rejections.reject("fence or rally refused by the autopilot", outcome.reason)
+            return M.MAV_MISSION_ERROR
         self.stored[mission_type] = list(items)
         return M.MAV_MISSION_ACCEPTED
+
+    def _hand_over(self, mission_type: int, parsed: Fence | np.ndarray) -> Outcome:
+        """Keep the parsed fence (rally points) and give it to the autopilot if it takes one."""
+        if isinstance(parsed, Fence):
+            self.fence = parsed
+            upload = getattr(self.autopilot, "upload_fence", None)
+        else:
+            self.rally = parsed
+            upload = getattr(self.autopilot, "upload_rally", None)
+        return ACCEPTED if upload is None else upload(parsed)
 
     def _convert(self, msg: Message, legacy: bool) -> tuple[MissionItem | None, int]:
         """The item in SI units, or (None, the MAV_MISSION_RESULT that says why not)."""
@@ -251,6 +288,7 @@ class MissionService:
         for t in (M.MAV_MISSION_TYPE_FENCE, M.MAV_MISSION_TYPE_RALLY):
             if mission_type in (t, M.MAV_MISSION_TYPE_ALL):
                 self.stored[t] = []
+                self._hand_over(t, Fence() if t == M.MAV_MISSION_TYPE_FENCE else np.zeros((0, 3)))
         return [self._ack(ctx, result, mission_type)]
 
     def ack(self, msg: Message, ctx: Context) -> None:

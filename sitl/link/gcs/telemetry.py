@@ -18,6 +18,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from sitl.control import geofence
 from sitl.control.interface import Autopilot, Mode
 from sitl.env.geodesy import Home, ned_to_geodetic
 from sitl.link import wire
@@ -230,7 +231,7 @@ class TelemetryBuilder:
         enabled = present
         if not self.autopilot.armed:
             enabled &= ~(control & ~M.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION)
-        if not self.fence_enabled():
+        if not self._fence_enforced():
             enabled &= ~M.MAV_SYS_STATUS_GEOFENCE
         health = present
         if snap.gps is None or snap.gps.fix_type < M.GPS_FIX_TYPE_3D_FIX:
@@ -241,8 +242,22 @@ class TelemetryBuilder:
             health &= ~M.MAV_SYS_STATUS_SENSOR_BATTERY
         if self.autopilot.prearm_failures():
             health &= ~M.MAV_SYS_STATUS_PREARM_CHECK
+        if getattr(self.autopilot, "fence_breached", None):  # an autopilot that enforces the fence says so
+            health &= ~M.MAV_SYS_STATUS_GEOFENCE
         voltage, current, remaining = self._battery_fields(snap)
         return M.MAVLink_sys_status_message(present, enabled, health, 0, voltage, current, remaining, 0, 0, 0, 0, 0, 0)
+
+    def _fence_enforced(self) -> bool:
+        """GEOFENCE enabled: a fence uploaded or a home circle set (GF_MAX_HOR/VER_DIST), GF_ACTION not 0."""
+
+        def value(name: str, default: float) -> float:
+            p = self.autopilot.parameters.get(name)
+            return default if p is None else p.value
+
+        return geofence.fence_enabled(
+            self.fence_enabled(), value("GF_MAX_HOR_DIST", 0.0), value("GF_MAX_VER_DIST", 0.0),
+            geofence.action_of(value("GF_ACTION", geofence.ACTION_HOLD)),
+        )  # fmt: skip
 
     @staticmethod
     def _battery_fields(snap: VehicleSnapshot) -> tuple[int, int, int]:

@@ -127,7 +127,7 @@ class GcsVehicle:
             autopilot.parameters, self.rejections, encoding=encoding, rate_hz=param_rate_hz, burst=param_burst
         )
         self.missions = MissionService(
-            autopilot, self.rejections, timeout_us=mission_timeout_us, retries=mission_retries
+            autopilot, self.rejections, timeout_us=mission_timeout_us, retries=mission_retries, origin=self.origin
         )
         self.telemetry.fence_enabled = lambda: bool(self.missions.stored[M.MAV_MISSION_TYPE_FENCE])
         self.commands = CommandService(self)
