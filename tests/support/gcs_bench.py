@@ -197,6 +197,19 @@ class FakeAutopilot:
         return out
 
 
+@dataclass
+class FakeFenceAutopilot(FakeAutopilot):
+    """A FakeAutopilot that also takes fences and rally points (`interface.FenceAutopilot`)."""
+
+    fence_breached: bool = False
+
+    def upload_fence(self, fence: Any) -> Outcome:
+        return self._do("upload_fence", fence)
+
+    def upload_rally(self, points: np.ndarray) -> Outcome:
+        return self._do("upload_rally", points)
+
+
 HOME = Home()
 
 
@@ -272,8 +285,8 @@ def on_wire(replies: list[tuple[int, Any]], sysid: int = 1) -> list[tuple[int, A
 class Bench:
     """A GcsVehicle over a FakeAutopilot on link 0, with send/tick helpers that go over the wire."""
 
-    def __init__(self, style: str = "px4", sysid: int = 1, **kw: Any) -> None:
-        self.ap = FakeAutopilot()
+    def __init__(self, style: str = "px4", sysid: int = 1, autopilot: FakeAutopilot | None = None, **kw: Any) -> None:
+        self.ap = FakeAutopilot() if autopilot is None else autopilot
         self.v = GcsVehicle(sysid, self.ap, style=style, **kw)
         self.v.add_link(LINK)
         self.sysid = sysid
@@ -323,4 +336,34 @@ def upload_mission(b: Bench, n: int, mission_type: int = 0) -> list:
         assert (req.target_system, req.target_component) == (255, 190)
         b.t += 10_000
         replies = b.send(mission_item(seq, mission_type))
+    return replies
+
+
+def fence_item(
+    seq: int,
+    command: int,
+    lat_e7: int,
+    lon_e7: int,
+    param1: float = 0.0,
+    *,
+    frame: int = mavlink.MAV_FRAME_GLOBAL_INT,
+    z: float = 0.0,
+    mission_type: int = mavlink.MAV_MISSION_TYPE_FENCE,
+) -> Any:
+    """A fence or rally MISSION_ITEM_INT as MAVSDK's geofence_impl builds it (current = 1 on seq 0,
+    autocontinue 0, param1 the vertex count or radius, z 0)."""
+    return mavlink.MAVLink_mission_item_int_message(
+        1, 1, seq, frame, command, int(seq == 0), 0, param1, 0, 0, 0, lat_e7, lon_e7, z, mission_type
+    )
+
+
+def upload_items(b: Bench, items: list[Any]) -> list:
+    """The upload handshake for these items (one mission_type), every request checked; the last replies."""
+    mission_type = items[0].mission_type
+    replies = b.send(mavlink.MAVLink_mission_count_message(1, 1, len(items), mission_type))
+    for item in items:
+        (req,) = replies
+        assert req.get_type() == "MISSION_REQUEST_INT" and req.seq == item.seq
+        b.t += 10_000
+        replies = b.send(item)
     return replies

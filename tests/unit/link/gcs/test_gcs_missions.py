@@ -4,7 +4,17 @@ on), download INT and legacy, clear, fence/rally, MISSION_CURRENT with mission_s
 from __future__ import annotations
 
 import pytest
-from gcs_bench import HOME, HOME_LAT_E7, HOME_LON_E7, Bench, mission_item, of_type, upload_mission
+from gcs_bench import (
+    HOME,
+    HOME_LAT_E7,
+    HOME_LON_E7,
+    Bench,
+    fence_item,
+    mission_item,
+    of_type,
+    upload_items,
+    upload_mission,
+)
 from pymavlink.dialects.v20 import development as mavlink
 
 from sitl.control.interface import Event, MissionState
@@ -100,7 +110,11 @@ def test_fence_and_rally_stored_here_and_empty_by_default(mission_type: int) -> 
     b = Bench()
     (count,) = b.send(M.MAVLink_mission_request_list_message(1, 1, mission_type))
     assert count.count == 0 and count.mission_type == mission_type
-    (ack,) = upload_mission(b, 2, mission_type)
+    fence = mission_type == M.MAV_MISSION_TYPE_FENCE
+    command = M.MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION if fence else M.MAV_CMD_NAV_RALLY_POINT
+    items = [fence_item(seq, command, LAT + 1000 * seq, LON, 50.0, frame=6, z=10.0, mission_type=mission_type)
+             for seq in range(2)]  # fmt: skip
+    (ack,) = upload_items(b, items)
     assert ack.type == M.MAV_MISSION_ACCEPTED and ack.mission_type == mission_type
     assert not b.ap.called("upload_mission"), "fence/rally do not replace the mission"
     (count,) = b.send(M.MAVLink_mission_request_list_message(1, 1, mission_type))
