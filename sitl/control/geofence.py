@@ -143,6 +143,10 @@ class Fence:
         s = int(self.start[z])
         return self.points[s : s + int(self.count[z])]
 
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(kind, start, count, radius, points): the fence arguments of `check` and `hold_target`."""
+        return self.kind, self.start, self.count, self.radius, self.points
+
     def select(self, keep: np.ndarray) -> Fence:
         """The fence with only the zones where `keep` is true (points renumbered)."""
         idx = np.flatnonzero(keep)
@@ -391,6 +395,8 @@ def hold_target(
         hor, ver = braking_distances(velocity[i], acc_hor, acc_hor_max, acc_up, acc_down, jerk)
         speed = math.hypot(velocity[i, 0], velocity[i, 1])
         bearing = math.atan2(velocity[i, 1], velocity[i, 0])
+        if not (math.isfinite(hor) and math.isfinite(ver) and math.isfinite(bearing)):
+            hor, ver, speed, bearing = 0.0, 0.0, 0.0, 0.0  # no velocity: hold where it is
         cb, sb = math.cos(bearing), math.sin(bearing)
         tn, te = n, e
         if r & ZONE_RULES:

@@ -54,8 +54,7 @@ def run_check(
     home = np.zeros((n, 3)) if home is None else np.atleast_2d(home)
     rules = np.zeros(n, np.int64)
     test = np.zeros((n, 3))
-    gf.check(position, velocity, home, fence.kind, fence.start, fence.count, fence.radius, fence.points,
-             max_hor, max_ver, predict, *BRAKE, rules, test)  # fmt: skip
+    gf.check(position, velocity, home, *fence.arrays(), max_hor, max_ver, predict, *BRAKE, rules, test)
     return rules, test
 
 
@@ -200,6 +199,11 @@ def test_hold_short_of_the_fence_when_predicting_and_in_place_when_not() -> None
     assert rules_at(square, target[0], target[1]) == 0, "the hold point is inside"
     rules, target = hold(square, [101.0, 50, -10], [5, 0, 0], predict=False)
     assert rules == gf.OUTSIDE_INCLUSION and list(target) == [101.0, 50.0, -10.0], "already out: hold there"
+
+
+def test_a_row_without_a_velocity_holds_where_it_is() -> None:
+    rules, target = hold(gf.Fence(), [0.0, 0.0, -31.0], [math.nan, 0, 0], max_hor=20, max_ver=30)
+    assert rules == gf.MAX_ALTITUDE and np.isfinite(target).all() and list(target[0:2]) == [0.0, 0.0]
 
 
 def test_hold_below_the_ceiling() -> None:
