@@ -31,7 +31,11 @@ breach is declared before the vehicle can cross.
 0 none, 1 warning, 2 hold, 3 return, 4 terminate — here the vehicle is disarmed instead (there is
 no flight termination in the built-in stack; a disarmed multicopter falls as a terminated one
 does), 5 land. PX4's default is 2. The hold point (`hold_target`) is PX4's loiter reposition on
-a breach (`generateLoiterPointForMultirotor` / `generateLoiterAltitudeForMulticopter`).
+a breach (`generateLoiterPointForMultirotor` / `generateLoiterAltitudeForMulticopter`). PX4 sends
+it once per breach and, while loitering after it, only ORs new rules into the old ones (never
+clears them: `_time_loitering_after_gf_breach`), so a vehicle hovering on the boundary does not
+re-trigger or walk the hold point outward; the engine keeps that latch (per row) until the mode
+changes. PX4 checks at 5 Hz (`CHECK_INTERVAL_US`; the prediction adds that interval's travel).
 
 **Uploads** (`parse_fence`, `parse_rally`): MISSION_ITEMs of mission_type 1 and 2 into a `Fence`
 and an (M, 3) array of rally points, or a `Refusal` carrying the MAV_MISSION_RESULT PX4 would send

@@ -340,3 +340,17 @@ def test_breach_messages_are_px4s() -> None:
     assert [gf.action_of(v) for v in (0, 2, 4, 5, 9)] == [0, 2, 4, 5, gf.ACTION_WARN]
     assert gf.fence_enabled(True, 0, 0, gf.ACTION_HOLD) and gf.fence_enabled(False, 50, 0, gf.ACTION_RTL)
     assert not gf.fence_enabled(True, 50, 0, gf.ACTION_NONE) and not gf.fence_enabled(False, 0, 0, gf.ACTION_HOLD)
+
+
+def test_the_parameters_have_px4s_defaults_and_ranges() -> None:
+    from sitl.control.parameters import SPECS, ParameterTable
+
+    table = ParameterTable()
+    names = [s.name for s in SPECS]
+    block = ["GF_ACTION", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST", "GF_PREDICT", "GF_SOURCE", "RTL_TYPE"]
+    assert names[-len(block) :] == block, "appended at the end: every earlier index is kept"
+    assert [table[n] for n in block] == [2.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    assert all(table.get(n).kind == "int32" for n in ("GF_ACTION", "GF_PREDICT", "GF_SOURCE", "RTL_TYPE"))
+    assert table.set("GF_ACTION", 5).accepted and not table.set("GF_ACTION", 6).accepted
+    assert not table.set("RTL_TYPE", 1.5).accepted and table.set("RTL_TYPE", 6).accepted
+    assert not table.set("GF_MAX_HOR_DIST", -1).accepted
