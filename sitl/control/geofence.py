@@ -554,6 +554,8 @@ def parse_fence(items: list[MissionItem], origin: Home, home_ned: np.ndarray) ->
         if refusal is not None:
             return refusal
         if item.command == FENCE_RETURN_POINT:
+            if not math.isfinite(item.z):
+                return Refusal(MissionResult.INVALID_PARAM7, f"Fence item {i}: altitude invalid")
             return_point = np.array(mission.target(item, origin, home_ned), float)
             i += 1
         elif item.command in (FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION):

@@ -354,3 +354,35 @@ def test_the_parameters_have_px4s_defaults_and_ranges() -> None:
     assert table.set("GF_ACTION", 5).accepted and not table.set("GF_ACTION", 6).accepted
     assert not table.set("RTL_TYPE", 1.5).accepted and table.set("RTL_TYPE", 6).accepted
     assert not table.set("GF_MAX_HOR_DIST", -1).accepted
+
+
+def test_random_uploads_are_parsed_or_refused_never_raised() -> None:
+    rng = np.random.default_rng(11)
+    commands = [*gf.ZONE_KINDS, gf.FENCE_RETURN_POINT, gf.RALLY_POINT, 16]
+    params = [0.0, 1.0, 3.0, 4.0, 10.0, -2.0, math.nan, math.inf, 1e9]
+    accepted = 0
+    for _ in range(400):
+        n = int(rng.integers(1, 9))
+        items = [
+            MissionItem(
+                seq,
+                int(rng.choice([0, 1, 3, 5, 6, 2])),
+                int(rng.choice(commands)),
+                float(rng.choice(params)),
+                x=float(rng.uniform(47.39, 47.41)),
+                y=float(rng.uniform(8.54, 8.55)),
+                z=float(rng.choice(params)),
+                mission_type=1,
+            )
+            for seq in range(n)
+        ]
+        for parse in (gf.parse_fence, gf.parse_rally):
+            out = parse(items, ORIGIN, HOME_NED)
+            if isinstance(out, gf.Refusal):
+                assert out.reason and len(out.reason) <= 50 and out.result != gf.MissionResult.ACCEPTED
+            elif isinstance(out, gf.Fence):
+                accepted += 1
+                assert np.isfinite(out.points).all() and (np.nan_to_num(out.radius, nan=1.0) > 0).all()
+            else:
+                assert np.isfinite(out).all()
+    assert accepted > 0
