@@ -173,7 +173,12 @@ class Standalone:
             events: list[Event] = []
             fast = self.config.fast_telemetry
             services = GcsVehicle(
-                first + i, _EventTap(stack, events), style=self.config.style, vehicle=world.vehicle, frames=fast
+                first + i,
+                _EventTap(stack, events),
+                style=self.config.style,
+                vehicle=world.vehicle,
+                frames=fast,
+                origin=self.environment.home,  # positions, fences and rally points about the stack's own origin
             )
             for link in self.links:
                 services.add_link(link.id)

@@ -12,6 +12,7 @@ GF_ACTION, RTL to a rally point) are in `test_geofence_flights.py.in`, to be ren
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,9 @@ from waits import wait_for
 
 from sitl.control import geofence
 from sitl.control.interface import ACCEPTED, Outcome
-from sitl.env.geodesy import ned_to_geodetic
+from sitl.env import EnvironmentConfig
+from sitl.env.geodesy import Home, ned_to_geodetic
+from sitl.standalone import Standalone, StandaloneConfig
 
 SQUARE_NED = [(-40.0, -40.0), (-40.0, 40.0), (40.0, 40.0), (40.0, -40.0)]
 
@@ -137,3 +140,14 @@ def test_mavproxy_fence_and_rally_modules(tmp_path: Path) -> None:
     (points,) = receiver.rally
     assert points.shape == (1, 3)
     np.testing.assert_allclose(points[0], [0.0, 50.0, -25.0], atol=0.05)  # MAVProxy: GLOBAL_RELATIVE_ALT
+
+
+def test_the_link_converts_about_the_stacks_origin_also_away_from_px4s_home() -> None:
+    env = dataclasses.replace(EnvironmentConfig(), home=Home(-33.86, 151.21, 40.0))
+    vehicle = Standalone(["iris"], config=StandaloneConfig(links=()), environment=env)
+    try:
+        services = vehicle.vehicles[0].services
+        assert services.origin == env.home and services.missions.origin == env.home
+        assert vehicle.vehicles[0].stack.origin == env.home
+    finally:
+        vehicle.close()
