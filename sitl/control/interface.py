@@ -14,9 +14,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum, StrEnum
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from sitl.control.geofence import Fence
 
 
 class Mode(StrEnum):
@@ -308,3 +311,20 @@ class AttitudeOffboard(Protocol):
     `body_rate` and `thrust`). The link calls it only when the autopilot has it."""
 
     def set_attitude_setpoint(self, setpoint: Setpoint, time_us: int) -> Outcome: ...
+
+
+# --- geofence and rally points (issue 15) -----------------------------------------------------
+# Optional: an `Autopilot` that also has these is handed the parsed fence and rally points by the
+# link (which calls them only when present, `getattr(autopilot, "upload_fence", None)`), so an
+# autopilot without them keeps working. `sitl.control.geofence` parses, checks and describes them.
+
+
+class FenceAutopilot(Protocol):
+    """The fence/rally side of an `Autopilot` (PX4 navigator geofence and RTL safe points)."""
+
+    def upload_fence(self, fence: Fence) -> Outcome: ...  # replaces the fence; an empty Fence() clears it
+
+    def upload_rally(self, points: np.ndarray) -> Outcome: ...  # (M, 3) NED rally points; (0, 3) clears
+
+    @property
+    def fence_breached(self) -> bool: ...  # a fence rule is broken now (SYS_STATUS GEOFENCE health)

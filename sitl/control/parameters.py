@@ -166,6 +166,17 @@ SPECS: tuple[Spec, ...] = (
     # missions as PX4 flies them (issue 15; PX4 navigator's mission_params.c)
     Spec("MIS_YAWMODE", 1.0, 0.0, 3.0, "", "mission heading: 0 as set by the waypoint, 1 towards the waypoint, "
          "2 towards home, 3 away from home", kind="int32"),
+    # geofence and rally (issue 15): PX4 navigator geofence_params.c and rtl_params.yaml, PX4's
+    # defaults; read by sitl.control.geofence and sitl.control.rally
+    Spec("GF_ACTION", 2.0, 0.0, 5.0, "", "fence breach: 0 none, 1 warning, 2 hold, 3 return, 4 terminate (here: "
+         "disarm), 5 land", kind="int32"),
+    Spec("GF_MAX_HOR_DIST", 0.0, 0.0, 10000.0, "m", "max horizontal distance from home (0: no limit)"),
+    Spec("GF_MAX_VER_DIST", 0.0, 0.0, 10000.0, "m", "max height above home (0: no limit)"),
+    Spec("GF_PREDICT", 0.0, 0.0, 1.0, "", "1: check the braking point ahead, not the position (PX4 1.14/1.15)",
+         kind="int32"),
+    Spec("GF_SOURCE", 0.0, 0.0, 1.0, "", "fence position source: 0 the estimate, 1 GNSS", kind="int32"),
+    Spec("RTL_TYPE", 0.0, 0.0, 6.0, "", "return destination: 0 home or rally point, 1 mission landing or rally, "
+         "3 closest, 5 rally only (2, 4: home; 6: as 0)", kind="int32"),
 )
 
 

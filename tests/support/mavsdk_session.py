@@ -1,9 +1,11 @@
 """Shared by the MAVSDK tests (tests/e2e): connect the real MAVSDK (PyPI `mavsdk` 4.x) to a
-standalone vehicle and wait on its telemetry streams with a timeout that names what it waited for."""
+vehicle on a loopback port and wait on its telemetry streams with a timeout that names what it
+waited for."""
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 from collections.abc import AsyncIterator, Callable
 from typing import Any
 
@@ -30,6 +32,7 @@ async def until(generator: AsyncIterator[Any], predicate: Callable[[Any], bool],
         async for value in generator:
             if predicate(value):
                 return value
+        return None
 
     try:
         return await asyncio.wait_for(take(), timeout)
@@ -48,6 +51,16 @@ async def connect(port: int) -> tuple[Any, Any]:
     system = await m.first_autopilot(timeout_s=60)  # mavsdk_server starts, the vehicle loads its kernels
     assert system is not None, "MAVSDK found no autopilot within 60 s"
     return m, system
+
+
+@contextlib.asynccontextmanager
+async def mavsdk_system(port: int) -> AsyncIterator[Any]:
+    """`connect` as a context: the first autopilot MAVSDK finds on udpin://127.0.0.1:`port`."""
+    m, system = await connect(port)
+    try:
+        yield system
+    finally:
+        await m.__aexit__(None, None, None)
 
 
 async def wait_truth(vehicle: Standalone, target: np.ndarray, within_m: float, timeout: float) -> None:
