@@ -303,12 +303,13 @@ def on_wire(replies: list[tuple[int, Any]], sysid: int = 1) -> list[tuple[int, A
 class Bench:
     """A GcsVehicle over a FakeAutopilot on link 0, with send/tick helpers that go over the wire."""
 
-    def __init__(self, style: str = "px4", sysid: int = 1, *, sticks: bool = False, **kw: Any) -> None:
-        self.ap = SticksAutopilot() if sticks else FakeAutopilot()
-
-
-    def __init__(self, style: str = "px4", sysid: int = 1, autopilot: FakeAutopilot | None = None, **kw: Any) -> None:
-        self.ap = FakeAutopilot() if autopilot is None else autopilot
+    def __init__(
+        self, style: str = "px4", sysid: int = 1, autopilot: FakeAutopilot | None = None, *, sticks: bool = False,
+        **kw: Any,
+    ) -> None:  # fmt: skip
+        if autopilot is None:
+            autopilot = SticksAutopilot() if sticks else FakeAutopilot()
+        self.ap = autopilot
         self.v = GcsVehicle(sysid, self.ap, style=style, **kw)
         self.v.add_link(LINK)
         self.sysid = sysid
