@@ -192,10 +192,13 @@ def test_stick_source_first_kept_until_lost_and_com_rc_in_mode() -> None:
     assert manual_input.in_mode_refusal(P) is None
 
 
-def test_manual_parameters_are_one_block_at_the_end_with_px4_defaults() -> None:
+def test_manual_parameters_are_one_appended_block_with_px4_defaults() -> None:
     names = [s.name for s in SPECS]
     start = names.index("MPC_MAN_TILT_MAX")
-    assert names[start - 1] == "EKF2_GPS_P_NOISE" and names[-1] == "COM_OBL_RC_ACT"
+    end = names.index("COM_OBL_RC_ACT")
+    assert names[start - 1] == "EKF2_GPS_P_NOISE" and end - start == 24  # one block, after the earlier ones
+    assert names[end + 1 :] == ["MIS_YAWMODE", "GF_ACTION", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST", "GF_PREDICT",
+                                "GF_SOURCE", "RTL_TYPE"]  # only later blocks after it  # fmt: skip
     assert (P["MPC_MAN_TILT_MAX"], P["MPC_MAN_Y_MAX"], P["MPC_VEL_MANUAL"], P["MPC_HOLD_DZ"]) == (35, 150, 10, 0.1)
     assert (P["MC_ACRO_R_MAX"], P["MC_ACRO_Y_MAX"], P["MC_ACRO_EXPO"], P["MC_ACRO_SUPEXPO"]) == (720, 540, 0.69, 0.7)
     assert (P["MPC_MANTHR_MIN"], P["COM_RC_LOSS_T"], P["NAV_RCL_ACT"], P["COM_RC_ARM_HYST"]) == (0.08, 0.5, 2, 1000)
