@@ -131,9 +131,9 @@ def auto_disarm(
 
 # failsafe triggers (bits of `failsafe_triggers`), handled in this order (PX4 commander's
 # failsafe state machine: each trigger's action, unless a stronger one already runs)
-ESTIMATE_LOST, BATTERY_ROSE, LINK_LOST, OFFBOARD_LOST = 1, 2, 4, 8
+ESTIMATE_LOST, BATTERY_ROSE, LINK_LOST, OFFBOARD_LOST, STICKS_LOST = 1, 2, 4, 8, 16
 # the parameters `failsafe_triggers` reads, as one vector in this order
-FAILSAFE_PARAMS = ("BAT_LOW_THR", "BAT_CRIT_THR", "BAT_EMERGEN_THR", "COM_DL_LOSS_T", "COM_OF_LOSS_T")
+FAILSAFE_PARAMS = ("BAT_LOW_THR", "BAT_CRIT_THR", "BAT_EMERGEN_THR", "COM_DL_LOSS_T", "COM_OF_LOSS_T", "COM_RC_LOSS_T")
 
 
 @njit
@@ -150,6 +150,8 @@ def failsafe_triggers(
     gcs_at: np.ndarray,
     gcs_lost: np.ndarray,
     offboard_at: np.ndarray,
+    sticks_at: np.ndarray,
+    sticks_lost: np.ndarray,
     params: np.ndarray,
     now: int,
     out: np.ndarray,
@@ -158,10 +160,11 @@ def failsafe_triggers(
     the position estimate lost in flight (not already landing: PX4's Descend), a battery level
     that rose (`battery_level`, raised in place), the ground-station link silent for
     COM_DL_LOSS_T (only once heard; NAV_DLL_ACT), offboard setpoints older than COM_OF_LOSS_T in
-    OFFBOARD. `params`: the values of `FAILSAFE_PARAMS`. The caller takes the actions, in bit
+    OFFBOARD, sticks silent for COM_RC_LOSS_T (only once in use; NAV_RCL_ACT).
+    `params`: the values of `FAILSAFE_PARAMS`. The caller takes the actions, in bit
     order, with the mode as each leaves it."""
     low, critical, emergency = params[0], params[1], params[2]
-    link_loss_us, offboard_loss_us = params[3] * 1e6, params[4] * 1e6
+    link_loss_us, offboard_loss_us, sticks_loss_us = params[3] * 1e6, params[4] * 1e6, params[5] * 1e6
     fired = False
     for i in range(out.shape[0]):
         bits = 0
@@ -176,6 +179,8 @@ def failsafe_triggers(
                 bits |= LINK_LOST
             if mode[i] == offboard_mode and not offboard_fresh(offboard_at[i], now, offboard_loss_us):
                 bits |= OFFBOARD_LOST
+            if sticks_at[i] >= 0 and not sticks_lost[i] and now - sticks_at[i] > sticks_loss_us:
+                bits |= STICKS_LOST
         out[i] = bits
         fired = fired or bits != 0
     return fired

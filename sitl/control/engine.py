@@ -25,7 +25,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sitl.control import cascade, commander, failure, navigator
+from sitl.control import cascade, commander, failure, manual_input, navigator, offboard
 from sitl.control.commander import KEEP, LANDED, arming_failures, arming_reasons, auto_disarm, failsafe_triggers
 from sitl.control.failure_detector import MotorFailureDetector
 from sitl.control.flight_tasks import (
@@ -37,11 +37,13 @@ from sitl.control.flight_tasks import (
     hold_row,
     takeoff_done,
 )
-from sitl.control.interface import Event, LandedState, MissionItem, Mode, Setpoint, Severity
+from sitl.control.interface import Event, LandedState, MissionItem, Mode, Setpoint, Severity, Sticks
 from sitl.control.land_detector import detect_landing, detect_row
 from sitl.control.mission import Mission
 from sitl.control.parameters import ParameterTable
 from sitl.control.rows import (
+    ACRO,
+    ALTITUDE,
     HOLD,
     IN_AIR,
     LAND,
@@ -49,7 +51,10 @@ from sitl.control.rows import (
     MISSION,
     MODES,
     O_ACCEL,
+    O_ATTITUDE,
+    O_BODY_RATE,
     O_POSITION,
+    O_THRUST,
     O_VELOCITY,
     O_YAW,
     O_YAW_RATE,
@@ -57,6 +62,8 @@ from sitl.control.rows import (
     ON_GROUND,
     POSITION,
     RTL,
+    STABILIZED,
+    STICK_MODES,
     TAKEOFF,
     TAKING_OFF,
     StackRows,
@@ -78,12 +85,18 @@ TASK_PARAMS = ("MPC_XY_CRUISE", "MPC_TKO_SPEED", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_
 _TASK_INDEX = {name: i for i, name in enumerate(TASK_PARAMS)}
 _FAILSAFE_INDEX = {name: i for i, name in enumerate(commander.FAILSAFE_PARAMS)}
 
+# NAV_RCL_ACT's actions by name (`StackEngine._fail_to`)
+_RCL_ACTIONS = {manual_input.RCL_HOLD: "hold", manual_input.RCL_RTL: "rtl", manual_input.RCL_LAND: "land",
+                manual_input.RCL_TERMINATE: "terminate", manual_input.RCL_DISARM: "disarm"}  # fmt: skip
+
 # what `guide_rows` reports per row (bits)
 TAKEOFF_DONE, RTL_LANDING = 1, 2
 
 _S_YAW, _S_YAW_RATE, _S_SPEED_XY = cascade.S_YAW, cascade.S_YAW_RATE, cascade.S_SPEED_XY
 _S_SPEED_UP, _S_SPEED_DOWN, _S_FLAGS = cascade.S_SPEED_UP, cascade.S_SPEED_DOWN, cascade.S_FLAGS
 _FLAG_IDLE, _FLAG_GROUNDED = cascade.FLAG_IDLE, cascade.FLAG_GROUNDED
+_FLAG_ATTITUDE, _FLAG_RATES, _S_THRUST = cascade.FLAG_ATTITUDE, cascade.FLAG_RATES, cascade.S_THRUST
+LIFT_THRUST = 0.1  # a directly flown collective above this wants the air (PX4's land detector: low thrust)
 _SHAPE3, _SHAPE4, _FLOAT = (3,), (4,), np.dtype(np.float64)
 
 
@@ -158,6 +171,8 @@ def guide_rows(
     rtl_phase: np.ndarray,
     rtl_destination: np.ndarray,
     offboard: np.ndarray,
+    manual: np.ndarray,
+    task_flags: np.ndarray,
     mission_active: np.ndarray,
     mission_takeoff: np.ndarray,
     no_yaw: np.ndarray,
@@ -180,7 +195,10 @@ def guide_rows(
             continue
         e = est[i]
         m = mode[i]
-        if m in (POSITION, HOLD):
+        mode_flags = 0
+        if manual[i]:  # the sticks wrote this row's setpoint (`StackEngine._fly_sticks`)
+            mode_flags = task_flags[i]
+        elif m in (POSITION, HOLD):
             hold_row(s)
             yaw_rate[i] = 0.0
             speed_xy[i] = cruise if math.isnan(goto_speed[i]) else goto_speed[i]
@@ -217,13 +235,15 @@ def guide_rows(
                     landing[i] = True
         elif m == OFFBOARD:
             speed_xy[i] = tp[T_VEL_MAX]
-            yaw[i], yaw_rate[i] = navigator.offboard_row(offboard[i], e, s, yaw[i], yaw_rate[i])
+            yaw[i], yaw_rate[i], mode_flags = navigator.offboard_row(offboard[i], e, s, yaw[i], yaw_rate[i])
         if events[i] != 0:
             any_event = True
         # does the row want to be airborne? (else a landed row idles on the ground)
         tz = s[2]
         if landing[i]:
             wants_air = False
+        elif mode_flags & (_FLAG_ATTITUDE | _FLAG_RATES):  # a collective flown directly: up once it lifts
+            wants_air = s[_S_THRUST] > LIFT_THRUST
         elif m == TAKEOFF:
             wants_air = True
         elif m == MISSION:
@@ -232,21 +252,22 @@ def guide_rows(
             wants_air = tz < e[2] - CLIMB_MARGIN
         else:
             wants_air = s[5] < -0.1
-        flags = 0
+        flags = mode_flags
         if on_ground[i]:
-            flags = _FLAG_GROUNDED if wants_air else _FLAG_IDLE
+            flags |= _FLAG_GROUNDED if wants_air else _FLAG_IDLE
         if not finite[i]:
             flags = _FLAG_IDLE
-        if no_yaw[i]:  # re-allocated without yaw (it spins): no heading to chase, no yaw error to wrap
-            s[_S_YAW] = math.nan
-            s[_S_YAW_RATE] = 0.0
-        else:
-            s[_S_YAW] = yaw[i]
-            s[_S_YAW_RATE] = yaw_rate[i]
-        s[_S_SPEED_XY] = speed_xy[i]
-        s[_S_SPEED_UP] = tp[T_TKO_SPEED] if m == TAKEOFF else tp[T_UP]
-        s[_S_SPEED_DOWN] = tp[T_DOWN]
         s[_S_FLAGS] = flags
+        if not manual[i]:  # (the sticks set a manual row's heading and speed limits themselves)
+            if no_yaw[i]:  # re-allocated without yaw (it spins): no heading to chase, no yaw error to wrap
+                s[_S_YAW] = math.nan
+                s[_S_YAW_RATE] = 0.0
+            else:
+                s[_S_YAW] = yaw[i]
+                s[_S_YAW_RATE] = yaw_rate[i]
+            s[_S_SPEED_XY] = speed_xy[i]
+            s[_S_SPEED_UP] = tp[T_TKO_SPEED] if m == TAKEOFF else tp[T_UP]
+            s[_S_SPEED_DOWN] = tp[T_DOWN]
         if on_ground[i]:
             landed_state[i] = TAKING_OFF if wants_air else ON_GROUND
         elif m == TAKEOFF or (m == MISSION and mission_takeoff[i]):
@@ -267,6 +288,12 @@ def hover_command_thrust(vehicle: Vehicle, u: float) -> float:
 def _finite_vector(v: object, n: int = 3) -> bool:
     a = np.asarray(v, dtype=float)
     return a.shape == (n,) and bool(np.all(np.isfinite(a)))
+
+
+def _vector(v: object, n: int = 3) -> bool:
+    """An (n,) vector whose axes are finite or NaN (an axis not given); never infinite."""
+    a = np.asarray(v, dtype=float)
+    return a.shape == (n,) and not bool(np.any(np.isinf(a)))
 
 
 Rows = np.ndarray | slice | Sequence[int] | int
@@ -309,6 +336,11 @@ class StackEngine:
         self.events: list[tuple[int, Event]] = []  # (row, event), oldest first
         self.entered_landing = np.zeros(n, bool)  # switched to LAND or RTL since the caller last cleared it
         self.missions = [Mission(self, i) for i in range(n)]
+        # sticks (MANUAL_CONTROL; sitl.control.manual_input): the last sample, its source, the gesture
+        self.sticks: list[Sticks | None] = [None] * n
+        self.selectors = [manual_input.StickSelector() for _ in range(n)]
+        self.gestures = [manual_input.ArmGesture() for _ in range(n)]
+        self._sticks_used = False  # any row ever had sticks: the per-step stick work is skipped until then
         # motor failure (ESC telemetry → detector → re-allocation; sitl.control.failure)
         self.detector = MotorFailureDetector(vehicle, n)
         self.channels = [r.channel for r in vehicle.mixer.rotors]
@@ -515,6 +547,12 @@ class StackEngine:
                     continue
                 self.switch(i, OFFBOARD)
                 continue
+            if code in STICK_MODES:  # PX4: no manual mode without manual control input
+                if not self.sticks_fresh(i):
+                    out[i] = f"{mode.value} denied: no manual control input"
+                    continue
+                self._enter_stick_mode(i, code)
+                continue
             if not self.position_ok(i):
                 out[i] = f"{mode.value} denied: no valid position estimate"
                 continue
@@ -522,6 +560,17 @@ class StackEngine:
             self.rows.goto_speed[i] = math.nan
             self.switch(i, code)
         return out
+
+    def _enter_stick_mode(self, row: int, code: int) -> None:
+        """Altitude: the height held where it stops, xy free; Stabilized and Acro: the heading
+        from where it points (PX4 resets the manual locks on entering a mode)."""
+        s = self.sp[row]
+        if code == ALTITUDE:
+            point = self.braking_point(row)
+            s[cascade.S_POSITION : cascade.S_POSITION + 3] = (math.nan, math.nan, point[2])
+        else:
+            s[cascade.S_YAW] = math.nan
+        self.switch(row, code)
 
     def hold(self, rows: Rows | None = None) -> list[str]:
         return self.set_mode(Mode.HOLD, rows)
@@ -630,27 +679,87 @@ class StackEngine:
         return [self.missions[i].set_current(seq) if m else "" for i, m in enumerate(self.mask(rows))]
 
     def set_offboard_setpoint(self, setpoint: Setpoint, time_us: int, rows: Rows | None = None) -> list[str]:
-        for name in ("position", "velocity", "acceleration"):
+        """The offboard setpoint OFFBOARD flies (and the stream COM_OF_LOSS_T watches): a
+        SET_POSITION_TARGET's position/velocity/acceleration (a NaN axis: not given on that axis)
+        and yaw or yaw rate, or a SET_ATTITUDE_TARGET's attitude and/or body rates and collective
+        thrust (None: the last one; at first the hover command)."""
+        for name in ("position", "velocity", "acceleration", "body_rate"):
             v = getattr(setpoint, name)
-            if v is not None and not _finite_vector(v):
-                return [f"Setpoint refused: {name} not finite"] * self.count
+            if v is not None and not _vector(v, 3):
+                return [f"Setpoint refused: {name} not a finite vector"] * self.count
+        given = [np.asarray(v, dtype=float) for v in (setpoint.position, setpoint.velocity, setpoint.acceleration)
+                 if v is not None]  # fmt: skip
+        if given and not np.isfinite(np.array(given)).any(axis=0).all():
+            return ["Setpoint refused: an axis with no finite value"] * self.count  # NaN only where another covers it
+        if setpoint.attitude is not None and not _finite_vector(setpoint.attitude, 4):
+            return ["Setpoint refused: attitude not finite"] * self.count
         for name in ("yaw", "yaw_rate"):
             v = getattr(setpoint, name)
             if v is not None and not math.isfinite(v):
                 return [f"Setpoint refused: {name} not finite"] * self.count
+        thrust = setpoint.thrust
+        if thrust is not None and not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
+            return ["Setpoint refused: thrust outside 0..1"] * self.count
         o = np.full(self.rows.offboard.shape[1], math.nan)
         for column, value in ((O_POSITION, setpoint.position), (O_VELOCITY, setpoint.velocity),
-                              (O_ACCEL, setpoint.acceleration)):  # fmt: skip
+                              (O_ACCEL, setpoint.acceleration), (O_BODY_RATE, setpoint.body_rate)):  # fmt: skip
             if value is not None:
                 o[column : column + 3] = np.asarray(value, dtype=float)
+        if setpoint.attitude is not None:
+            o[O_ATTITUDE : O_ATTITUDE + 4] = np.asarray(setpoint.attitude, dtype=float)
         if setpoint.yaw is not None:
             o[O_YAW] = setpoint.yaw
         if setpoint.yaw_rate is not None:
             o[O_YAW_RATE] = setpoint.yaw_rate
         m = self.mask(rows)
-        self.rows.offboard[m] = o
-        self.rows.offboard_at[m] = int(time_us)
+        r = self.rows
+        if thrust is None:  # keep the last collective (a rate-only stream may send it once)
+            last = r.offboard[:, O_THRUST]
+            thrust_rows = np.where(np.isnan(last), self.p["MPC_THR_HOVER"], last)[m]
+        else:
+            thrust_rows = np.full(int(m.sum()), thrust)
+        r.offboard[m] = o
+        r.offboard[m, O_THRUST] = thrust_rows
+        r.offboard_at[m] = int(time_us)
         return [""] * self.count
+
+    def manual_control(self, sticks: Sticks, time_us: int, rows: Rows | None = None) -> list[str]:
+        """A MANUAL_CONTROL sample (PX4 ManualControl / ManualControlSelector): kept if
+        COM_RC_IN_MODE takes MAVLink sticks and it comes from the source in use; it flies the
+        stick modes (and Position), and the arm gesture (MAN_ARM_GESTURE) arms or disarms."""
+        refusal = manual_input.in_mode_refusal(self.p)
+        if refusal is not None:
+            return [refusal] * self.count
+        out = [""] * self.count
+        r = self.rows
+        t = int(time_us)
+        for i in _indices(self.mask(rows)):
+            if not self.selectors[i].accept(sticks.source, t, self.p):
+                out[i] = f"Sticks of system {sticks.source} ignored: another source in use"
+                continue
+            self.sticks[i] = sticks
+            self._sticks_used = True
+            r.sticks_at[i] = t
+            if r.sticks_lost[i]:
+                r.sticks_lost[i] = False
+                self.emit(i, "text", "Manual control regained", Severity.INFO)
+            gesture = self.gestures[i].update(sticks, t, self.p)
+            if gesture == manual_input.NO_GESTURE:
+                continue
+            refusal = manual_input.gesture_refusal(gesture, self.mode_of(i).value, bool(r.on_ground[i]))
+            if refusal is not None:
+                out[i] = refusal
+                self.emit(i, "text", refusal, Severity.CRITICAL)
+            elif gesture == manual_input.ARM and not r.armed[i]:
+                out[i] = self.arm(i)[i]
+            elif gesture == manual_input.DISARM and r.armed[i]:
+                out[i] = self.disarm(i, force=True)[i]
+        return out
+
+    def sticks_fresh(self, row: int) -> bool:
+        """Sticks are in use on the row (a sample within COM_RC_LOSS_T)."""
+        at = int(self.rows.sticks_at[row])
+        return at >= 0 and not manual_input.sticks_lost(at, self.now, self.p)
 
     def gcs_heartbeat(self, time_us: int, rows: Rows | None = None) -> None:
         r = self.rows
@@ -739,10 +848,12 @@ class StackEngine:
         r, p, now = self.rows, self.p, self.now
         single = self.count == 1
         if failsafe_triggers(r.armed, r.on_ground, r.valid, r.finite, r.mode, LAND, OFFBOARD, r.remaining,
-                             r.battery_level, r.gcs_at, r.gcs_lost, r.offboard_at, self.failsafe_params, now,
-                             self._triggers):  # fmt: skip
+                             r.battery_level, r.gcs_at, r.gcs_lost, r.offboard_at, r.sticks_at, r.sticks_lost,
+                             self.failsafe_params, now, self._triggers):  # fmt: skip
             for i in np.flatnonzero(self._triggers):
                 self._failsafe(int(i), int(self._triggers[i]))
+        if self._sticks_used or self.count > 1:
+            self._fly_sticks(dt)
         armed = r.armed
         if single:
             if not armed[0]:
@@ -761,8 +872,8 @@ class StackEngine:
                 self.missions[int(i)].guide()
         if guide_rows(r.mode, armed, r.valid, r.finite, r.on_ground, self.est, self.sp, r.home, r.takeoff_target,
                       r.yaw, r.yaw_rate, r.speed_xy, r.goto_speed, r.landing, r.rtl_phase, r.rtl_destination,
-                      r.offboard, r.mission_active, r.mission_takeoff, r.no_yaw, self.task_params, self._task_events,
-                      self._landed_next):  # fmt: skip
+                      r.offboard, r.manual, r.task_flags, r.mission_active, r.mission_takeoff, r.no_yaw,
+                      self.task_params, self._task_events, self._landed_next):  # fmt: skip
             for i in np.flatnonzero(self._task_events):
                 self._task_event(int(i), int(self._task_events[i]))
         cascade.cascade(self.est, self.sp, r.gains, r.vehicle, r.rotors, r.state, dt, r.actuators, r.diagnostics)
@@ -785,6 +896,36 @@ class StackEngine:
         out = r.actuators.copy()
         out[~armed] = 0.0
         return out
+
+    def _fly_sticks(self, dt: float) -> None:
+        """The rows the sticks fly this step (a stick mode, or Position with sticks in use) get
+        their setpoint rows from `manual_input` (PX4's manual flight tasks / mc_att_control /
+        mc_rate_control); `guide_rows` leaves those rows' setpoints alone."""
+        r, p = self.rows, self.p
+        r.manual[:] = False
+        if not self._sticks_used:
+            return
+        for i in _indices(r.armed & ((r.mode == POSITION) | (r.mode == ALTITUDE) | (r.mode == STABILIZED)
+                                     | (r.mode == ACRO))):  # fmt: skip
+            sticks = self.sticks[i]
+            mode = int(r.mode[i])
+            if sticks is None or (mode == POSITION and not self.sticks_fresh(i)):
+                continue  # Position without sticks holds; a stick mode without them is the failsafe's
+            e = self.est[i]
+            yaw = self.current_yaw(i)
+            row = self.sp[i]
+            if mode == POSITION:
+                flags = manual_input.position_mode(sticks, e[0:3], e[3:6], yaw, row, p)
+            elif mode == ALTITUDE:
+                flags = manual_input.altitude_mode(sticks, e[0:3], e[3:6], yaw, row, p)
+            elif mode == STABILIZED:
+                flags = manual_input.stabilized_mode(sticks, yaw, bool(r.on_ground[i]), dt, row, p)
+            else:
+                flags = manual_input.acro_mode(sticks, row, p)
+            r.manual[i] = True
+            r.task_flags[i] = flags
+            held = float(row[cascade.S_YAW])
+            r.yaw[i] = held if math.isfinite(held) else yaw  # the heading kept when the sticks let go
 
     # --- what Python decides for the rows where something happened ------------------------------
     def _failsafe(self, row: int, bits: int) -> None:
@@ -820,7 +961,35 @@ class StackEngine:
                     self.emit(row, "text", "Failsafe: link lost, landing", Severity.CRITICAL)
                     self.land(row)
         if bits & commander.OFFBOARD_LOST and r.mode[row] == OFFBOARD:
-            self.enter_hold(row, "Offboard setpoints lost: hold", Severity.WARNING)
+            # PX4 COM_OBL_RC_ACT with sticks in use, else hold (`offboard.offboard_loss_action`)
+            then = offboard.offboard_loss_action(self.sticks_fresh(row), p["COM_OBL_RC_ACT"])
+            self._fail_to(row, then, "Offboard setpoints lost", Severity.WARNING)
+        if bits & commander.STICKS_LOST:
+            r.sticks_lost[row] = True
+            self.emit(row, "text", "Manual control lost", Severity.CRITICAL)
+            rcl = manual_input.stick_loss_action(self.mode_of(row).value, p)
+            if rcl != manual_input.RCL_NONE and flying and r.mode[row] not in (RTL, LAND):
+                self._fail_to(row, _RCL_ACTIONS[rcl], "Failsafe: manual control lost", Severity.CRITICAL)
+            elif r.mode[row] in STICK_MODES:  # a stick mode cannot fly on: hold (land without a position)
+                self._fail_to(row, "hold" if self.position_ok(row) else "land", "Failsafe: manual control lost",
+                              Severity.CRITICAL)  # fmt: skip
+
+    def _fail_to(self, row: int, action: str, why: str, severity: Severity) -> None:
+        """A failsafe's action by name (a `Mode` value, "terminate" or "disarm": here both disarm)."""
+        if action == "hold":
+            self.enter_hold(row, f"{why}: hold", severity)
+            return
+        self.emit(row, "text", f"{why}: {action}", severity)
+        if action in ("terminate", "disarm"):
+            self.disarm_row(row, f"{why}: disarmed")
+        elif action == "rtl":
+            self.return_to_launch(row)
+        elif action == "land":
+            self.land(row)
+        else:
+            reasons = self.set_mode(Mode(action), row)
+            if reasons[row]:
+                self.enter_hold(row, f"{why}: hold", severity)
 
     def _task_event(self, row: int, bits: int) -> None:
         if bits & TAKEOFF_DONE:  # `guide_rows` switched the row to HOLD already

@@ -16,7 +16,7 @@ import numpy as np
 
 from sitl.control import cascade
 from sitl.control.flight_tasks import descent_speed
-from sitl.control.rows import O_ACCEL, O_POSITION, O_VELOCITY, O_YAW, O_YAW_RATE
+from sitl.control.rows import O_ACCEL, O_ATTITUDE, O_BODY_RATE, O_POSITION, O_THRUST, O_VELOCITY, O_YAW, O_YAW_RATE
 from sitl.model.jit import njit
 from sitl.model.quaternion import yaw_of
 
@@ -80,30 +80,47 @@ def rtl_row(
 
 
 @njit
-def offboard_row(o: np.ndarray, est: np.ndarray, sp: np.ndarray, yaw: float, yaw_rate: float) -> tuple[float, float]:
+def offboard_row(
+    o: np.ndarray, est: np.ndarray, sp: np.ndarray, yaw: float, yaw_rate: float
+) -> tuple[float, float, int]:
     """One offboard step of one row: the external setpoint `o` (columns `rows.O_*`, NaN: not
-    given) into the cascade's setpoint row; returns the row's (yaw, yaw rate) setpoints. Position
-    takes precedence over velocity, velocity over acceleration (SET_POSITION_TARGET's type_mask);
-    acceleration alone flies without velocity feedback (the velocity setpoint follows the estimate)."""
-    has_acc = not math.isnan(o[O_ACCEL])
+    given) into the cascade's setpoint row; returns the row's (yaw, yaw rate) setpoints and the
+    cascade mode flags.
+
+    SET_ATTITUDE_TARGET (an attitude or body rates, with PX4's normalised collective): the
+    cascade's attitude or rate rows (`cascade.FLAG_ATTITUDE`, `FLAG_RATES`; body rates with an
+    attitude are its feed-forward, `FLAG_RATE_FF`; a yaw rate with it the world-z feed-forward).
+    SET_POSITION_TARGET (PX4's trajectory_setpoint, per axis): position takes precedence over
+    velocity, velocity over acceleration; an axis with acceleration alone flies without velocity
+    feedback (its velocity setpoint follows the estimate); an axis with nothing keeps its setpoint."""
+    if not math.isnan(o[O_ATTITUDE]) or not math.isnan(o[O_BODY_RATE]):
+        sp[cascade.S_THRUST] = o[O_THRUST]
+        for k in range(3):
+            rate = o[O_BODY_RATE + k]
+            sp[cascade.S_BODY_RATE + k] = 0.0 if math.isnan(rate) else rate
+        if math.isnan(o[O_ATTITUDE]):
+            return yaw, 0.0, cascade.FLAG_RATES
+        for k in range(4):
+            sp[cascade.S_ATTITUDE + k] = o[O_ATTITUDE + k]
+        flags = cascade.FLAG_ATTITUDE
+        if not math.isnan(o[O_BODY_RATE]):
+            flags |= cascade.FLAG_RATE_FF
+        return yaw, 0.0 if math.isnan(o[O_YAW_RATE]) else o[O_YAW_RATE], flags
     for k in range(3):
-        sp[_SA + k] = o[O_ACCEL + k] if has_acc else 0.0
-    has_vel = not math.isnan(o[O_VELOCITY])
-    if not math.isnan(o[O_POSITION]):
-        for k in range(3):
-            sp[_SP + k] = o[O_POSITION + k]
-            sp[_SV + k] = o[O_VELOCITY + k] if has_vel else 0.0
-    elif has_vel:
-        for k in range(3):
+        p, v, a = o[O_POSITION + k], o[O_VELOCITY + k], o[O_ACCEL + k]
+        sp[_SA + k] = 0.0 if math.isnan(a) else a
+        if not math.isnan(p):
+            sp[_SP + k] = p
+            sp[_SV + k] = 0.0 if math.isnan(v) else v
+        elif not math.isnan(v):
             sp[_SP + k] = math.nan
-            sp[_SV + k] = o[O_VELOCITY + k]
-    elif has_acc:
-        for k in range(3):
+            sp[_SV + k] = v
+        elif not math.isnan(a):
             sp[_SP + k] = math.nan
             sp[_SV + k] = est[3 + k]
     if not math.isnan(o[O_YAW]):
-        return o[O_YAW], 0.0
+        return o[O_YAW], 0.0, 0
     if not math.isnan(o[O_YAW_RATE]):
         heading = yaw_of(est[6], est[7], est[8], est[9])
-        return heading + o[O_YAW_RATE] * OFFBOARD_YAW_STEP_S, o[O_YAW_RATE]
-    return yaw, yaw_rate
+        return heading + o[O_YAW_RATE] * OFFBOARD_YAW_STEP_S, o[O_YAW_RATE], 0
+    return yaw, yaw_rate, 0

@@ -23,13 +23,17 @@ NO_TIME = -1  # `ground_since` of a row that is not on the ground; a link never 
 
 # a row's mode as an integer (the kernels compare these): the position of the `Mode` member
 MODES: tuple[Mode, ...] = tuple(Mode)
-POSITION, HOLD, TAKEOFF, MISSION, RTL, LAND, OFFBOARD = (MODES.index(m) for m in (
-    Mode.POSITION, Mode.HOLD, Mode.TAKEOFF, Mode.MISSION, Mode.RTL, Mode.LAND, Mode.OFFBOARD))  # fmt: skip
+POSITION, HOLD, TAKEOFF, MISSION, RTL, LAND, OFFBOARD, ALTITUDE, STABILIZED, ACRO = (MODES.index(m) for m in (
+    Mode.POSITION, Mode.HOLD, Mode.TAKEOFF, Mode.MISSION, Mode.RTL, Mode.LAND, Mode.OFFBOARD, Mode.ALTITUDE,
+    Mode.STABILIZED, Mode.ACRO))  # fmt: skip
+STICK_MODES = (ALTITUDE, STABILIZED, ACRO)  # flown from sticks only (POSITION: from sticks when they come)
 ON_GROUND, IN_AIR, TAKING_OFF, LANDING = (int(s) for s in (
     LandedState.ON_GROUND, LandedState.IN_AIR, LandedState.TAKEOFF, LandedState.LANDING))  # fmt: skip
 
-# offboard columns: position, velocity, acceleration, yaw, yaw rate (NaN: not given)
-O_POSITION, O_VELOCITY, O_ACCEL, O_YAW, O_YAW_RATE, O_SIZE = 0, 3, 6, 9, 10, 11
+# offboard columns: position, velocity, acceleration (per axis), yaw, yaw rate; SET_ATTITUDE_TARGET's
+# attitude wxyz, body rates and collective thrust (NaN: not given)
+O_POSITION, O_VELOCITY, O_ACCEL, O_YAW, O_YAW_RATE = 0, 3, 6, 9, 10
+O_ATTITUDE, O_BODY_RATE, O_THRUST, O_SIZE = 11, 15, 18, 19
 
 
 @dataclass
@@ -64,6 +68,10 @@ class StackRows:
     offboard_at: np.ndarray  # (N,) int64 µs: when the last offboard setpoint came (NO_TIME: never)
     gcs_at: np.ndarray  # (N,) int64 µs: the last ground-station heartbeat (NO_TIME: never)
     gcs_lost: np.ndarray  # (N,) bool
+    sticks_at: np.ndarray  # (N,) int64 µs: the last MANUAL_CONTROL taken (NO_TIME: never)
+    sticks_lost: np.ndarray  # (N,) bool: sticks were in use and stopped (COM_RC_LOSS_T)
+    manual: np.ndarray  # (N,) bool: the sticks fly the row this step (its setpoint row is theirs)
+    task_flags: np.ndarray  # (N,) int64: the cascade mode flags the row's sticks asked for
     no_yaw: np.ndarray  # (N,) bool: re-allocated without yaw authority (it spins)
     removed: np.ndarray  # (N, channels) bool: channels of motors taken out of the allocation
     estimate: np.ndarray  # (N, cascade.E_SIZE)
@@ -110,6 +118,10 @@ class StackRows:
             offboard_at=np.full(n, NO_TIME, np.int64),
             gcs_at=np.full(n, NO_TIME, np.int64),
             gcs_lost=np.zeros(n, bool),
+            sticks_at=np.full(n, NO_TIME, np.int64),
+            sticks_lost=np.zeros(n, bool),
+            manual=np.zeros(n, bool),
+            task_flags=np.zeros(n, np.int64),
             no_yaw=np.zeros(n, bool),
             removed=np.zeros((n, vehicle.channel_count), bool),
             estimate=np.zeros((n, cascade.E_SIZE)),

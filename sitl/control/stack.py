@@ -33,6 +33,7 @@ from sitl.control.interface import (
     Outcome,
     Result,
     Setpoint,
+    Sticks,
 )
 from sitl.control.parameters import ParameterTable
 from sitl.control.rows import MODES
@@ -179,6 +180,15 @@ class FlightStack:
 
     def set_offboard_setpoint(self, setpoint: Setpoint, time_us: int) -> Outcome:
         return _outcome(self.engine.set_offboard_setpoint(setpoint, time_us))
+
+    def set_attitude_setpoint(self, setpoint: Setpoint, time_us: int) -> Outcome:
+        """SET_ATTITUDE_TARGET in OFFBOARD (`interface.AttitudeOffboard`)."""
+        return _outcome(self.engine.set_offboard_setpoint(setpoint, time_us))
+
+    def manual_control(self, sticks: Sticks, time_us: int) -> Outcome:
+        """MANUAL_CONTROL (`interface.SticksInput`): Position, Altitude, Stabilized, Acro; the arm
+        gesture; the stick-loss failsafe."""
+        return _outcome(self.engine.manual_control(sticks, time_us))
 
     def gcs_heartbeat(self, time_us: int) -> None:
         self.engine.gcs_heartbeat(time_us)

@@ -1,10 +1,7 @@
-"""Issue 15 with the real MAVSDK (PyPI `mavsdk` 4.x): the Offboard setpoints the built-in stack flies
-today through `sitl.control.offboard` — `set_velocity_body` (MAV_FRAME_BODY_NED, rotated by the
-heading, with a yaw rate) and `set_acceleration_ned` — checked against truth.
-
-The flights that need the engine wiring of issue 15 (ManualControl in Position/Altitude mode,
-Offboard `set_attitude` / `set_attitude_rate`) are in `tests/e2e/pending_manual_offboard.py`, not
-collected, to be moved here once the stack flies `SticksInput` / `AttitudeOffboard`.
+"""Issue 15 with the real MAVSDK (PyPI `mavsdk` 4.x), checked against truth: Offboard
+`set_velocity_body` (MAV_FRAME_BODY_NED, rotated by the heading, with a yaw rate),
+`set_acceleration_ned`, `set_attitude` and `set_attitude_rate` (SET_ATTITUDE_TARGET: the cascade's
+attitude and rate rows); ManualControl (MANUAL_CONTROL sticks) in Position and Altitude modes.
 """
 
 from __future__ import annotations
@@ -14,17 +11,16 @@ import math
 
 import numpy as np
 import pytest
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.manual_control import ManualControlAsync
+from mavsdk.asyncio.plugins.offboard import OffboardAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.plugins.offboard import AccelerationNed, Attitude, AttitudeRate, VelocityBodyYawspeed, VelocityNedYaw
+from mavsdk.plugins.telemetry import FlightMode, LandedState
 from mavsdk_session import connect, first, until
-from standalone_helpers import sim_sleep, standalone
+from standalone_helpers import horizontal_distance, sim_sleep, standalone, truth_ned
 
-from sitl.model.quaternion import yaw_of
-
-mavsdk = pytest.importorskip("mavsdk")
-from mavsdk.asyncio.plugins.action import ActionAsync  # noqa: E402
-from mavsdk.asyncio.plugins.offboard import OffboardAsync  # noqa: E402
-from mavsdk.asyncio.plugins.telemetry import TelemetryAsync  # noqa: E402
-from mavsdk.plugins.offboard import AccelerationNed, VelocityBodyYawspeed, VelocityNedYaw  # noqa: E402
-from mavsdk.plugins.telemetry import LandedState  # noqa: E402
+from sitl.model.quaternion import to_euler, yaw_of
 
 
 def _velocity(vehicle) -> np.ndarray:
@@ -87,3 +83,113 @@ def test_mavsdk_offboard_velocity_body_then_acceleration_ned() -> None:
 
         asyncio.run(asyncio.wait_for(fly(), 300))
         assert vehicle.vehicles[0].services.rejections.counts["setpoint refused"] == 0
+
+
+def _euler_deg(vehicle) -> np.ndarray:
+    q = [float(c) for c in vehicle.vehicles[0].world.state.attitude[0]]
+    return np.degrees(np.array(to_euler(*q)))
+
+
+async def _stream(manual: ManualControlAsync, sticks: tuple[float, float, float, float], seconds: float, vehicle):
+    """MANUAL_CONTROL at ~20 Hz wall (x, y, z 0…1 MAVSDK's throttle, r) for `seconds` of sim time."""
+    end = vehicle.time_us + round(seconds * 1e6)
+    while vehicle.time_us < end:
+        await manual.set_manual_control_input(*sticks)
+        await asyncio.sleep(0.05)
+
+
+async def _airborne(vehicle, port, altitude: float = 8.0):
+    m, system = await connect(port)
+    telemetry, action = TelemetryAsync(system), ActionAsync(system)
+    await until(telemetry.subscribe_health(), lambda h: h.is_armable, 15, "is_armable")
+    await action.set_takeoff_altitude(altitude)
+    await action.arm()
+    await action.takeoff()
+    await until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > altitude - 0.3, 40, "altitude")
+    await sim_sleep(vehicle, 2.0)
+    return m, system
+
+
+def test_mavsdk_manual_control_position_hold_move_yaw_land() -> None:
+    """PX4 Position mode from scripted sticks: centred holds, forward moves at ≈ stick·MPC_VEL_MANUAL,
+    yaw stick turns at MPC_MAN_Y_MAX, centred again brakes and holds, throttle low lands."""
+    with standalone(("iris",), speed=4.0) as (vehicle, port):
+
+        async def fly() -> None:
+            m, system = await _airborne(vehicle, port)
+            try:
+                manual, telemetry, action = ManualControlAsync(system), TelemetryAsync(system), ActionAsync(system)
+                await _stream(manual, (0.0, 0.0, 0.5, 0.0), 1.0, vehicle)  # sticks flowing before the switch
+                await manual.start_position_control()
+                await until(telemetry.subscribe_flight_mode(), lambda f: f == FlightMode.POSCTL, 10, "POSCTL")
+                here = truth_ned(vehicle)
+                await _stream(manual, (0.0, 0.0, 0.5, 0.0), 5.0, vehicle)
+                assert np.linalg.norm(truth_ned(vehicle) - here) < 0.5  # hold
+                await _stream(manual, (0.5, 0.0, 0.5, 0.0), 5.0, vehicle)  # half forward: expo 0.6 → ≈ 2.75 m/s
+                moved = truth_ned(vehicle) - here
+                assert moved[0] > 8.0 and abs(moved[2]) < 1.0
+                start_yaw = _euler_deg(vehicle)[2]
+                await _stream(manual, (0.0, 0.0, 0.5, 1.0), 1.0, vehicle)  # full right yaw: 150°/s
+                assert abs(_euler_deg(vehicle)[2] - start_yaw) > 60.0
+                await _stream(manual, (0.0, 0.0, 0.5, 0.0), 4.0, vehicle)  # brake, then lock
+                stop = truth_ned(vehicle)
+                await _stream(manual, (0.0, 0.0, 0.5, 0.0), 3.0, vehicle)
+                assert horizontal_distance(truth_ned(vehicle), stop) < 0.5
+                await _stream(manual, (0.0, 0.0, 0.0, 0.0), 12.0, vehicle)  # throttle low: descend 1.5 m/s, land
+                await until(telemetry.subscribe_landed_state(), lambda s: s == LandedState.ON_GROUND, 60, "landed")
+                await action.disarm()
+            finally:
+                await m.__aexit__(None, None, None)
+
+        asyncio.run(asyncio.wait_for(fly(), 300))
+
+
+def test_mavsdk_manual_control_altitude_mode_holds_altitude_and_tilts() -> None:
+    with standalone(("iris",), speed=4.0) as (vehicle, port):
+
+        async def fly() -> None:
+            m, system = await _airborne(vehicle, port)
+            try:
+                manual, telemetry = ManualControlAsync(system), TelemetryAsync(system)
+                await _stream(manual, (0.0, 0.0, 0.5, 0.0), 1.0, vehicle)
+                await manual.start_altitude_control()
+                await until(telemetry.subscribe_flight_mode(), lambda f: f == FlightMode.ALTCTL, 10, "ALTCTL")
+                z0 = truth_ned(vehicle)[2]
+                await _stream(manual, (0.3, 0.0, 0.5, 0.0), 3.0, vehicle)  # forward stick: nose down, speeds up
+                assert _euler_deg(vehicle)[1] < -3.0 and abs(truth_ned(vehicle)[2] - z0) < 0.6
+                await _stream(manual, (0.0, 0.0, 1.0, 0.0), 2.0, vehicle)  # full throttle: 3 m/s up
+                assert truth_ned(vehicle)[2] < z0 - 3.0
+            finally:
+                await m.__aexit__(None, None, None)
+
+        asyncio.run(asyncio.wait_for(fly(), 300))
+
+
+def test_mavsdk_offboard_set_attitude_and_set_attitude_rate() -> None:
+    with standalone(("iris",), speed=4.0) as (vehicle, port):
+
+        async def fly() -> None:
+            m, system = await _airborne(vehicle, port, 15.0)
+            try:
+                offboard = OffboardAsync(system)
+                hover = vehicle.vehicles[0].stack.parameters.get("MPC_THR_HOVER").value
+                await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, hover))
+                await offboard.start()
+                await offboard.set_attitude(Attitude(10.0, -5.0, 30.0, hover))
+                await sim_sleep(vehicle, 2.0)
+                roll, pitch, yaw = _euler_deg(vehicle)
+                assert (roll, pitch) == pytest.approx((10.0, -5.0), abs=1.5) and yaw == pytest.approx(30.0, abs=4.0)
+                await offboard.set_attitude(Attitude(0.0, 0.0, 30.0, hover))
+                await sim_sleep(vehicle, 1.0)
+                await offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, 45.0, hover))  # yaw at 45°/s
+                await sim_sleep(vehicle, 1.0)
+                rate = np.degrees(np.array(vehicle.vehicles[0].world.state.body_rate[0], dtype=float))
+                assert rate[2] == pytest.approx(45.0, abs=5.0) and abs(rate[0]) < 5.0
+                await offboard.set_attitude(Attitude(0.0, 0.0, 0.0, hover))
+                await sim_sleep(vehicle, 1.0)
+                await offboard.stop()
+                assert math.isfinite(truth_ned(vehicle)[2])
+            finally:
+                await m.__aexit__(None, None, None)
+
+        asyncio.run(asyncio.wait_for(fly(), 300))
