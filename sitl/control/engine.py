@@ -25,7 +25,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sitl.control import cascade, commander, failure, manual_input, navigator, offboard
+from sitl.control import cascade, commander, failure, geofence, manual_input, navigator, offboard, rally
 from sitl.control.commander import KEEP, LANDED, arming_failures, arming_reasons, auto_disarm, failsafe_triggers
 from sitl.control.failure_detector import MotorFailureDetector
 from sitl.control.flight_tasks import (
@@ -341,6 +341,16 @@ class StackEngine:
         self.selectors = [manual_input.StickSelector() for _ in range(n)]
         self.gestures = [manual_input.ArmGesture() for _ in range(n)]
         self._sticks_used = False  # any row ever had sticks: the per-step stick work is skipped until then
+        # geofence and rally points (PX4 navigator; sitl.control.geofence, sitl.control.rally): one
+        # fence and one set of rally points for every row, as one ground station uploads them
+        self.fence = geofence.Fence()
+        self.rally_points = np.zeros((0, 3))
+        self._fence_arrays = self.fence.arrays()
+        self._fence_watch = True  # a fence or a GF_MAX_* limit may be set: check (False once found disabled)
+        self._next_fence_check = 0
+        self._fence_rules_now = np.zeros(n, np.int64)
+        self._fence_test_point = np.zeros((n, 3))
+        self._fence_target = np.zeros((n, 3))
         # motor failure (ESC telemetry → detector → re-allocation; sitl.control.failure)
         self.detector = MotorFailureDetector(vehicle, n)
         self.channels = [r.channel for r in vehicle.mixer.rotors]
@@ -372,6 +382,8 @@ class StackEngine:
         k = _FAILSAFE_INDEX.get(name, -1)
         if k >= 0:
             self.failsafe_params[k] = value
+        if name.startswith("GF_"):
+            self._fence_watch = True
 
     def set_param(self, name: str, value: float) -> str:
         outcome = self.params.set(name, value)
@@ -438,8 +450,90 @@ class StackEngine:
         self.rows.speed_xy[row] = self.p["MPC_XY_CRUISE"]
 
     def rtl_destination(self, row: int) -> np.ndarray:
-        """Where RTL takes the row: its home (PX4 RTL_TYPE 0)."""
-        return self.rows.home[row].copy()
+        """Where RTL takes the row: home or a rally point, as RTL_TYPE picks (`rally.destination`,
+        PX4 RTL's safe-point choice)."""
+        r = self.rows
+        point, _ = rally.destination(self.est[row, 0:3], r.home[row], self.rally_points, int(self.p["RTL_TYPE"]))
+        return np.asarray(point, dtype=float).copy() if np.isfinite(point).all() else r.home[row].copy()
+
+    # --- fence and rally points ----------------------------------------------------------------
+    def upload_fence(self, fence: geofence.Fence) -> list[str]:
+        """A new fence for every row (an empty `Fence()` clears it), screened as PX4's navigator
+        loads it (`geofence.screen`: zones that would trap home or the flying vehicle dropped)."""
+        kept, notes = geofence.screen(fence, self.rows.home[0],
+                                      self.est[0, 0:3] if self.have_estimate and not self.rows.on_ground[0] else None)
+        self.fence = kept
+        self._fence_arrays = kept.arrays()
+        self.rows.fence_rules[:] = 0
+        self._fence_watch = True
+        for text in notes:
+            for i in range(self.count):
+                self.emit(i, "text", text, Severity.WARNING)
+        return [""] * self.count
+
+    def upload_rally(self, points: np.ndarray) -> list[str]:
+        """Rally points (M, 3) NED for every row ((0, 3) clears them): RTL_TYPE chooses among them."""
+        a = np.asarray(points, dtype=float).reshape(-1, 3)
+        if not np.isfinite(a).all():
+            return ["Rally points refused: not finite"] * self.count
+        self.rally_points = a.copy()
+        return [""] * self.count
+
+    def fence_enabled(self) -> bool:
+        p = self.p
+        return geofence.fence_enabled(self.fence.zones > 0, p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"],
+                                      geofence.action_of(p["GF_ACTION"]))  # fmt: skip
+
+    def _check_fence(self) -> None:
+        """PX4 `Navigator::geofence_breach_check` at 5 Hz (geofence.CHECK_INTERVAL_US): a breach
+        that begins says so (PX4's texts) and takes GF_ACTION — warning, hold (short of the fence
+        with GF_PREDICT), RTL, land, or terminate (here: disarm). The rules a breach broke stay
+        latched while its hold lasts (PX4 keeps `_geofence_breach`): a vehicle held on the boundary
+        does not trigger again; they clear once the vehicle is back inside."""
+        r, p = self.rows, self.p
+        if self.now < self._next_fence_check:
+            return
+        self._next_fence_check = self.now + geofence.CHECK_INTERVAL_US
+        if not self.fence_enabled():
+            r.fence_rules[:] = 0
+            self._fence_watch = False
+            return
+        kind, start, count, radius, points = self._fence_arrays
+        predict = p["GF_PREDICT"] >= 1
+        accel = (p["MPC_ACC_HOR"], geofence.PX4_ACC_HOR_MAX, geofence.PX4_ACC_UP_MAX, p["MPC_ACC_DOWN_MAX"],
+                 geofence.PX4_JERK_AUTO)  # fmt: skip
+        now_rules = self._fence_rules_now
+        geofence.check(self.est[:, 0:3], self.est[:, 3:6], r.home, kind, start, count, radius, points,
+                       p["GF_MAX_HOR_DIST"], p["GF_MAX_VER_DIST"], predict, *accel, now_rules,
+                       self._fence_test_point)  # fmt: skip
+        flying = r.armed & ~r.on_ground
+        fresh = np.where(flying, now_rules & ~r.fence_rules, 0)
+        # the latch: rules no longer broken clear, except while the breach's hold lasts; a row on the
+        # ground has none (its breach begins when it flies)
+        r.fence_rules[:] = np.where(r.fence_hold, r.fence_rules | now_rules, np.where(flying, now_rules, 0))
+        if not fresh.any():
+            return
+        action = geofence.action_of(p["GF_ACTION"])
+        rows = np.flatnonzero(fresh)
+        if action == geofence.ACTION_HOLD:
+            geofence.hold_target(self.est[:, 0:3], self.est[:, 3:6], r.home, now_rules, self._fence_test_point,
+                                 kind, start, count, radius, points, p["GF_MAX_HOR_DIST"], predict, *accel,
+                                 self._fence_target)  # fmt: skip
+        for i in (int(k) for k in rows):
+            for severity, text in geofence.breach_messages(int(fresh[i]), action):
+                self.emit(i, "text", text, severity)
+            if action == geofence.ACTION_HOLD:
+                target = self._fence_target[i]
+                self.target(i)[:] = target if np.isfinite(target).all() else self.braking_point(i)
+                r.goto_speed[i] = math.nan
+                self.switch(i, HOLD)
+                r.fence_hold[i] = True
+            elif action == geofence.ACTION_RTL and r.mode[i] not in (RTL, LAND):
+                self.return_to_launch(i)
+            elif action == geofence.ACTION_LAND and r.mode[i] != LAND:
+                self.land(i)
+            elif action == geofence.ACTION_TERMINATE:
+                self.disarm_row(i, "Geofence: terminated (disarmed)")
 
     def switch(self, row: int, mode: int, guided: bool = False) -> None:
         """Enter `mode` (a `MODES` index): a running mission pauses, landing stops outside
@@ -447,6 +541,7 @@ class StackEngine:
         (takeoff, goto), which ArduCopter names GUIDED whatever follows (a takeoff's hold)."""
         r = self.rows
         r.guided[row] = guided
+        r.fence_hold[row] = False
         mission = self.missions[row]
         if mode != MISSION and mission.state_is_active:
             mission.pause()
@@ -852,6 +947,8 @@ class StackEngine:
                              self.failsafe_params, now, self._triggers):  # fmt: skip
             for i in np.flatnonzero(self._triggers):
                 self._failsafe(int(i), int(self._triggers[i]))
+        if self._fence_watch:
+            self._check_fence()
         if self._sticks_used or self.count > 1:
             self._fly_sticks(dt)
         armed = r.armed

@@ -89,6 +89,9 @@ ACTION_NAMES = {0: "none", 1: "warning", 2: "hold", 3: "return", 4: "terminate (
 # GF_SOURCE: which position the engine passes to `check` (PX4: the global position estimate or raw GNSS)
 SOURCE_ESTIMATE, SOURCE_GPS = 0, 1
 
+# PX4's defaults of the parameters GF_PREDICT's stop distance reads that this stack's cascade has no
+# use for (mc_pos_control's MPC_ACC_HOR_MAX, MPC_ACC_UP_MAX, MPC_JERK_AUTO)
+PX4_ACC_HOR_MAX, PX4_ACC_UP_MAX, PX4_JERK_AUTO = 5.0, 4.0, 4.0
 CHECK_INTERVAL_US = 200_000  # PX4 GEOFENCE_CHECK_INTERVAL_US: the navigator checks at 5 Hz
 CHECK_INTERVAL_S = CHECK_INTERVAL_US / 1e6
 

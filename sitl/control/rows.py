@@ -72,6 +72,8 @@ class StackRows:
     sticks_lost: np.ndarray  # (N,) bool: sticks were in use and stopped (COM_RC_LOSS_T)
     manual: np.ndarray  # (N,) bool: the sticks fly the row this step (its setpoint row is theirs)
     task_flags: np.ndarray  # (N,) int64: the cascade mode flags the row's sticks asked for
+    fence_rules: np.ndarray  # (N,) int64: the fence rules broken now, latched while the breach's hold lasts
+    fence_hold: np.ndarray  # (N,) bool: holding because of a fence breach (GF_ACTION 2)
     no_yaw: np.ndarray  # (N,) bool: re-allocated without yaw authority (it spins)
     removed: np.ndarray  # (N, channels) bool: channels of motors taken out of the allocation
     estimate: np.ndarray  # (N, cascade.E_SIZE)
@@ -122,6 +124,8 @@ class StackRows:
             sticks_lost=np.zeros(n, bool),
             manual=np.zeros(n, bool),
             task_flags=np.zeros(n, np.int64),
+            fence_rules=np.zeros(n, np.int64),
+            fence_hold=np.zeros(n, bool),
             no_yaw=np.zeros(n, bool),
             removed=np.zeros((n, vehicle.channel_count), bool),
             estimate=np.zeros((n, cascade.E_SIZE)),

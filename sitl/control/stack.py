@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from sitl.control import cascade, failure
+from sitl.control import cascade, failure, geofence
 from sitl.control.engine import StackEngine, hover_command_thrust
 from sitl.control.interface import (
     ACCEPTED,
@@ -189,6 +189,19 @@ class FlightStack:
         """MANUAL_CONTROL (`interface.SticksInput`): Position, Altitude, Stabilized, Acro; the arm
         gesture; the stick-loss failsafe."""
         return _outcome(self.engine.manual_control(sticks, time_us))
+
+    def upload_fence(self, fence: geofence.Fence) -> Outcome:
+        """The uploaded geofence (`interface.FenceAutopilot`); an empty `Fence()` clears it."""
+        return _outcome(self.engine.upload_fence(fence))
+
+    def upload_rally(self, points: np.ndarray) -> Outcome:
+        """The uploaded rally points, (M, 3) NED (`interface.FenceAutopilot`)."""
+        return _outcome(self.engine.upload_rally(points))
+
+    @property
+    def fence_breached(self) -> bool:
+        """A fence rule is broken now (SYS_STATUS's GEOFENCE health)."""
+        return bool(self.rows.fence_rules[0])
 
     def gcs_heartbeat(self, time_us: int) -> None:
         self.engine.gcs_heartbeat(time_us)

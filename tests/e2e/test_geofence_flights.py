@@ -1,19 +1,8 @@
-"""Flights that need the engine to act on fences and rally points (issue 15 item 3/5): written
-against the parts (`sitl.control.geofence`, `sitl.control.rally`) and the optional autopilot side
-(`sitl.control.interface.FenceAutopilot`: `upload_fence`, `upload_rally`, `fence_breached`).
-Rename to `test_geofence_flights.py` once `FlightStack` (and the batch path) call them:
-
-- every step (or every `geofence.CHECK_INTERVAL_US`): `geofence.check` over the rows with
-  GF_MAX_HOR_DIST, GF_MAX_VER_DIST, GF_PREDICT, MPC_ACC_HOR, MPC_ACC_HOR_MAX (PX4 5), MPC_ACC_UP_MAX
-  (PX4 4), MPC_ACC_DOWN_MAX, MPC_JERK_AUTO (PX4 4); on a rising breach, armed and in air:
-  `geofence.breach_messages(rules, GF_ACTION)` as events, then per `geofence.action_of(GF_ACTION)`:
-  2 → HOLD at `geofence.hold_target`, 3 → RTL, 4 → disarm, 5 → LAND, 1 → text only;
-  `fence_breached` = rules != 0 (with GF_ACTION != 0);
-- `upload_fence`: `geofence.screen(fence, home, position if flying and GF_ACTION else None)`,
-  its texts as CRITICAL events;
-- RTL: `rally.destinations(position, home, rally, mission_land, RTL_TYPE, out, index)` when RTL
-  starts, and `navigator.guide_rtl` with that destination in place of home.
-"""
+"""The fence and rally points acting in flight, with the real MAVSDK: a goto across an uploaded
+fence stops short (GF_ACTION 2, hold) or returns (3, RTL); GF_PREDICT with the home circle stops
+before the boundary; RTL lands at the rally point RTL_TYPE chose. `sitl.control.engine` checks the
+fence at 5 Hz (`geofence.check`), holds at `geofence.hold_target`, and returns to
+`rally.destination`."""
 
 from __future__ import annotations
 
