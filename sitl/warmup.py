@@ -60,10 +60,30 @@ def _exercise() -> None:
             pilot.stack.takeoff(2.0)
             vehicle.run(0.3)
             _exercise_hil(pilot.world)
+            _exercise_fence()
         finally:
             vehicle.close()
     finally:
         quiet.level = level
+
+
+def _exercise_fence() -> None:
+    """The geofence check, its hold point and the rally choice: compiled before a breach needs them."""
+    import numpy as np
+
+    from sitl.control import geofence, rally
+
+    square = np.array([[-10.0, -10.0], [-10.0, 10.0], [10.0, 10.0], [10.0, -10.0]])
+    kind, start, count, radius = (np.zeros(1, np.int64), np.zeros(1, np.int64), np.full(1, 4, np.int64),
+                                  np.full(1, np.nan))  # fmt: skip
+    position, velocity, home = np.array([[12.0, 0.0, -5.0]]), np.array([[2.0, 0.0, 0.0]]), np.zeros((1, 3))
+    rules, point, target = np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros((1, 3))
+    accel = (3.0, geofence.PX4_ACC_HOR_MAX, geofence.PX4_ACC_UP_MAX, 3.0, geofence.PX4_JERK_AUTO)
+    geofence.check(position, velocity, home, kind, start, count, radius, square, 50.0, 50.0, True, *accel, rules,
+                   point)  # fmt: skip
+    geofence.hold_target(position, velocity, home, rules, point, kind, start, count, radius, square, 50.0, True,
+                         *accel, target)  # fmt: skip
+    rally.destination(position[0], home[0], np.array([[30.0, 0.0, 0.0]]), 0)
 
 
 def _exercise_hil(world: World) -> None:

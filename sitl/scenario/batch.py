@@ -44,13 +44,14 @@ from typing import Any
 
 import numpy as np
 
-from sitl.control.interface import Mode
+from sitl.control.interface import Mode, Setpoint, Sticks
 from sitl.control.rows import OFFBOARD
 from sitl.model.quaternion import quaternion_to_yaw
-from sitl.scenario.pilots import mission_items, offboard_setpoint
+from sitl.scenario.pilots import mission_items, offboard_setpoint, scenario_fence, scenario_sticks
 from sitl.scenario.result import ScenarioResult
 
-SUPPORTED_COMMANDS = ("arm", "disarm", "takeoff", "goto", "hold", "land", "rtl", "mission", "setpoint", "set_param")
+SUPPORTED_COMMANDS = ("arm", "disarm", "takeoff", "goto", "hold", "land", "rtl", "mission", "setpoint", "set_param",
+                      "mode", "sticks", "fence", "rally")  # fmt: skip
 SUPPORTED_FAULTS = ("motor", "actuator", "sensor", "gps", "mag_disturbance", "battery")
 SUPPORTED_ENVIRONMENT = ("wind", "gust", "turbulence")
 SUPPORTED_CHECKS = ("altitude", "value", "max_tilt", "min_agl", "lands_near_home", "position", "mode", "armed",
@@ -335,7 +336,7 @@ class BatchRun:
         self.stack = StackEngine(w.vehicle, w.environment.home, n, params=spec.params)
         if np.any(self.home_ned[:2]):
             self.stack.set_home(np.array([self.home_ned[0], self.home_ned[1], float(w.state.position[0, 2])]))
-        self.streams: list[tuple[int, Any]] = []  # offboard setpoints streamed (until µs, setpoint), as the runner's
+        self.streams: list[tuple[int, Setpoint | Sticks]] = []  # streamed (until µs), as the runner's
         self.has_battery = w.vehicle.battery is not None
         self.metrics = _Metrics(n)
         self.checks = [_Check(c, n) for c in spec.checks]
@@ -407,6 +408,8 @@ class BatchRun:
         for until, sp in list(self.streams):  # the runner's order: after the events
             if t > until:
                 self.streams.remove((until, sp))
+            elif isinstance(sp, Sticks):
+                self.stack.manual_control(sp, t)
             else:
                 self.stack.set_offboard_setpoint(sp, t)
 
@@ -438,11 +441,24 @@ class BatchRun:
                     st.start_mission(accepted)
             elif e.name == "setpoint":
                 sp = offboard_setpoint(a)
-                self.streams.clear()
+                self.streams[:] = [(u, x) for u, x in self.streams if not isinstance(x, Setpoint)]
                 if not st.set_offboard_setpoint(sp, w.time_us)[0]:
-                    stream_s = float(a.get("stream_s", 0.0))
-                    self.streams.append((w.time_us + round(stream_s * 1e6) if stream_s > 0 else self.end_us + 1, sp))
+                    self.streams.append((self._stream_end(a), sp))
                     st.set_mode(Mode.OFFBOARD, st.rows.mode != OFFBOARD)
+            elif e.name == "sticks":
+                sticks = scenario_sticks(a)
+                self.streams[:] = [(u, x) for u, x in self.streams if not isinstance(x, Sticks)]
+                st.manual_control(sticks, w.time_us)
+                self.streams.append((self._stream_end(a), sticks))
+            elif e.name == "mode":
+                st.set_mode(Mode(a["mode"]))
+            elif e.name == "fence":
+                fence = scenario_fence(a["zones"])
+                if isinstance(fence, str):
+                    raise BatchUnsupportedError(fence)  # the per-run path words the refusal
+                st.upload_fence(fence)
+            elif e.name == "rally":
+                st.upload_rally(np.array([self._ned_of(p) for p in a["points"]]))
             elif e.name == "set_param":
                 st.set_param(a["param"], a["value"])
             return
@@ -464,6 +480,11 @@ class BatchRun:
         self.active[e.index] = active
         if e.duration_us is not None:
             self._push(w.time_us + e.duration_us, 1, e)
+
+    def _stream_end(self, a: dict[str, Any]) -> int:
+        """Until when a streamed setpoint or stick command is sent (0 s: to the end), as the runner's."""
+        stream_s = float(a.get("stream_s", 0.0))
+        return self.world.time_us + round(stream_s * 1e6) if stream_s > 0 else self.end_us + 1
 
     def _clear(self, e: Any) -> None:
         active = self.active.pop(e.index, None)

@@ -12,8 +12,9 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from sitl.control import mission
-from sitl.control.interface import MissionItem, Mode, Setpoint
+from sitl.control import geofence, mission
+from sitl.control.interface import MissionItem, Mode, Setpoint, Sticks
+from sitl.model.quaternion import from_euler
 
 FRAME_LOCAL_NED = 1
 FRAME_MISSION = 2
@@ -39,7 +40,7 @@ class Pilot(Protocol):
 
     def setpoint_ned(self) -> Any: ...  # the position target to draw (None: none)
 
-    def stream_setpoint(self, run: Any, sp: Setpoint) -> None: ...
+    def stream_setpoint(self, run: Any, sp: Setpoint | Sticks) -> None: ...  # a stream's next sample
 
     def close(self) -> None: ...
 
@@ -100,12 +101,59 @@ def mission_items(run: Any, args: dict[str, Any]) -> list[MissionItem]:
 
 
 def offboard_setpoint(args: dict[str, Any]) -> Setpoint:
+    """A scenario `setpoint`: a position/velocity target (SET_POSITION_TARGET) or an attitude /
+    body-rate target with a collective (SET_ATTITUDE_TARGET)."""
     yaw = args.get("yaw_deg")
+    if args.get("attitude_deg") is not None or args.get("body_rate_dps") is not None:
+        attitude = args.get("attitude_deg")
+        rates = args.get("body_rate_dps")
+        return Setpoint(
+            attitude=np.array(from_euler(*np.radians(attitude))) if attitude is not None else None,
+            body_rate=np.radians(np.asarray(rates, dtype=float)) if rates is not None else None,
+            thrust=float(args["thrust"]),
+        )
     return Setpoint(
         position=np.asarray(args["position"], dtype=float) if "position" in args else None,
         velocity=np.asarray(args["velocity"], dtype=float) if "velocity" in args and "position" not in args else None,
         yaw=math.radians(yaw) if yaw is not None else None,
     )
+
+
+def scenario_sticks(args: dict[str, Any]) -> Sticks:
+    """A scenario `sticks` command as one MANUAL_CONTROL sample (PX4's ranges)."""
+    return Sticks(x=float(args["x"]), y=float(args["y"]), z=float(args["z"]), r=float(args["r"]), source=255)
+
+
+def scenario_fence(zones: list[dict[str, Any]]) -> geofence.Fence | str:
+    """A scenario `fence` (NED zones about the origin) as the `geofence.Fence` an upload gives, or
+    why it is refused (`geofence.polygon_problem`)."""
+    kinds: list[int] = []
+    starts: list[int] = []
+    counts: list[int] = []
+    radii: list[float] = []
+    points: list[list[float]] = []
+    for j, z in enumerate(zones):
+        exclusion = z["kind"] == "exclusion"
+        vertices = np.asarray(z["polygon"] if "polygon" in z else [z["circle"]], dtype=float)
+        if "polygon" in z:
+            problem = geofence.polygon_problem(vertices)
+            if problem is not None:
+                return f"fence zone {j}: {problem}"
+        circle = "circle" in z
+        kinds.append((geofence.CIRCLE_BIT if circle else 0) | (geofence.EXCLUSION_BIT if exclusion else 0))
+        starts.append(sum(counts))
+        counts.append(vertices.shape[0])
+        radii.append(float(z["radius_m"]) if circle else math.nan)
+        points.extend(vertices.tolist())
+    return geofence.Fence(kind=np.array(kinds, np.int64), start=np.array(starts, np.int64),
+                          count=np.array(counts, np.int64), radius=np.array(radii),
+                          points=np.array(points))  # fmt: skip
+
+
+def command_outcome(reasons: list[str]) -> str:
+    """A scenario command's answer from an engine request's denial texts ("" = accepted)."""
+    denied = next((r for r in reasons if r), "")
+    return "accepted" if not denied else f"denied: {denied}"
 
 
 class BuiltinPilot:
@@ -175,7 +223,7 @@ class BuiltinPilot:
                 o = s.start_mission()
         elif name == "setpoint":
             sp = offboard_setpoint(a)
-            run.clear_streams()
+            run.clear_streams(Setpoint)
             o = s.set_offboard_setpoint(sp, run.time_us)
             if o.accepted:
                 stream_s = float(a.get("stream_s", 0.0))
@@ -184,12 +232,30 @@ class BuiltinPilot:
                     o = s.set_mode(Mode.OFFBOARD)
         elif name == "set_param":
             o = s.parameters.set(a["param"], a["value"])
+        elif name == "mode":
+            o = s.set_mode(Mode(a["mode"]))
+        elif name == "sticks":
+            sticks = scenario_sticks(a)
+            run.clear_streams(Sticks)
+            o = s.manual_control(sticks, run.time_us)
+            stream_s = float(a.get("stream_s", 0.0))
+            run.stream(run.time_us + round(stream_s * 1e6) if stream_s > 0 else run.end_us + 1, sticks)
+        elif name == "fence":
+            fence = scenario_fence(a["zones"])
+            if isinstance(fence, str):
+                return f"denied: {fence}"
+            o = s.upload_fence(fence)
+        elif name == "rally":
+            o = s.upload_rally(np.array([run.ned_of(p) for p in a["points"]]))
         else:
             return f"unsupported command {name!r}"
         return "accepted" if o.accepted else f"{o.result.name.lower()}: {o.reason}"
 
-    def stream_setpoint(self, run: Any, sp: Setpoint) -> None:
-        self.stack.set_offboard_setpoint(sp, run.time_us)
+    def stream_setpoint(self, run: Any, sp: Setpoint | Sticks) -> None:
+        if isinstance(sp, Sticks):
+            self.stack.manual_control(sp, run.time_us)
+        else:
+            self.stack.set_offboard_setpoint(sp, run.time_us)
 
     def close(self) -> None:
         """Nothing to release."""

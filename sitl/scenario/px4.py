@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
+from sitl.control.interface import Setpoint
 from sitl.env.geodesy import ned_to_geodetic
 from sitl.link.gcs.identity import (
     PX4_MAIN_ALTCTL,
@@ -268,7 +269,7 @@ class Px4Pilot:
             from .pilots import offboard_setpoint
 
             sp = offboard_setpoint(a)
-            run.clear_streams()
+            run.clear_streams(Setpoint)
             stream_s = float(a.get("stream_s", 0.0))
             run.stream(run.time_us + round(stream_s * 1e6) if stream_s > 0 else run.end_us + 1, sp)
             self._next_setpoint_us = 0

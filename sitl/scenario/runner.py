@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from sitl.config import ConfigError
-from sitl.control.interface import Battery, Setpoint
+from sitl.control.interface import Battery, Setpoint, Sticks
 from sitl.env.geodesy import geodetic_to_ned
 from sitl.model import layout as L
 from sitl.model.quaternion import yaw_of
@@ -116,7 +116,7 @@ class ScenarioRun:
         self._waiting: list[EventSpec] = [e for e in parsed.events if e.when is not None]
         self._active: dict[int, faults.Active] = {}
         self._until: list[tuple[EventSpec, faults.Active]] = []
-        self._streams: list[tuple[int, Setpoint]] = []  # offboard setpoints streamed until t
+        self._streams: list[tuple[int, Setpoint | Sticks]] = []  # offboard setpoints / sticks streamed until t
         for e in parsed.events:
             if e.at_us is not None:
                 self._push(e.at_us, 0, e)
@@ -392,13 +392,14 @@ class ScenarioRun:
         )
         return np.asarray(ned, dtype=float).reshape(3)
 
-    def stream(self, until_us: int, sp: Setpoint) -> None:
-        """Keep sending offboard setpoint `sp` to the autopilot until sim time `until_us`."""
+    def stream(self, until_us: int, sp: Setpoint | Sticks) -> None:
+        """Keep sending offboard setpoint (or MANUAL_CONTROL sticks) `sp` to the autopilot until sim
+        time `until_us`."""
         self._streams.append((until_us, sp))
 
-    def clear_streams(self) -> None:
-        """Stop every offboard setpoint stream (a new setpoint replaces them)."""
-        self._streams.clear()
+    def clear_streams(self, kind: type | None = None) -> None:
+        """Stop the streams of `kind` (Setpoint or Sticks; None: all): a new one replaces them."""
+        self._streams[:] = [(u, sp) for u, sp in self._streams if kind is not None and not isinstance(sp, kind)]
 
     # --- controller, recording, result ------------------------------------------------------
     def _make_pilot(self) -> Pilot:

@@ -32,7 +32,10 @@ from .conditions import Condition, parse_condition
 
 CONTROLLERS = ("builtin", "harness", "px4")
 ESTIMATORS = ("truth", "filter")
-COMMANDS = ("arm", "disarm", "takeoff", "goto", "mission", "land", "rtl", "hold", "setpoint", "set_param", "pause")
+COMMANDS = ("arm", "disarm", "takeoff", "goto", "mission", "land", "rtl", "hold", "setpoint", "set_param", "pause",
+            "mode", "sticks", "fence", "rally")  # fmt: skip
+MODES = ("position", "hold", "altitude", "stabilized", "acro", "offboard", "mission", "rtl", "land", "takeoff")
+FENCE_KINDS = ("inclusion", "exclusion")
 FAULTS = ("motor", "actuator", "sensor", "gps", "mag_disturbance", "battery")
 ENVIRONMENT = ("wind", "gust", "turbulence")
 SENSOR_KINDS = ("imu", "accel", "gyro", "baro", "mag", "gps")
@@ -444,10 +447,54 @@ def _action_args(s: Section, action: str, name: str) -> dict[str, Any]:
                 a["position"] = s.vector("position", 3).tolist()
             if s.has("velocity"):
                 a["velocity"] = s.vector("velocity", 3).tolist()
+            if s.has("attitude_deg"):  # SET_ATTITUDE_TARGET: roll, pitch, yaw (deg) and a collective
+                a["attitude_deg"] = s.vector("attitude_deg", 3).tolist()
+            if s.has("body_rate_dps"):
+                a["body_rate_dps"] = s.vector("body_rate_dps", 3).tolist()
             if not a:
-                raise s.error("position", "a position and/or a velocity [n, e, d]")
+                raise s.error("position", "a position and/or a velocity [n, e, d], or attitude_deg / body_rate_dps")
+            if ("attitude_deg" in a or "body_rate_dps" in a) and ("position" in a or "velocity" in a):
+                raise s.error("attitude_deg", "an attitude target without position or velocity", s.raw("attitude_deg",
+                                                                                                      None))
+            a["thrust"] = s.number("thrust", min=0.0, max=1.0) if s.has("thrust") else None
+            if ("attitude_deg" in a or "body_rate_dps" in a) and a["thrust"] is None:
+                raise s.error("thrust", "a collective thrust 0…1 with an attitude target")
             a["yaw_deg"] = s.number("yaw_deg") if s.has("yaw_deg") else None
             a["stream_s"] = s.number("stream_s", 0.0, min=0.0)  # keep sending it (offboard needs a stream)
+        elif name == "mode":
+            a["mode"] = s.string("mode", choices=MODES)
+        elif name == "sticks":  # MANUAL_CONTROL as PX4 takes it: x pitch, y roll, r yaw in −1…1, z throttle 0…1
+            a["x"] = s.number("x", 0.0, min=-1.0, max=1.0)
+            a["y"] = s.number("y", 0.0, min=-1.0, max=1.0)
+            a["z"] = s.number("z", 0.5, min=0.0, max=1.0)
+            a["r"] = s.number("r", 0.0, min=-1.0, max=1.0)
+            a["stream_s"] = s.number("stream_s", 0.0, min=0.0)  # 0: until the next sticks command or the end
+        elif name == "fence":  # zones, each {polygon = [[n, e], …]} or {circle = [n, e], radius_m}, kind
+            raw = s.raw("zones")
+            if not isinstance(raw, (list, tuple)) or not raw:
+                raise s.error("zones", "a non-empty list of {polygon = [[n, e], …]} or {circle = [n, e], radius_m}",
+                              raw)  # fmt: skip
+            zones = []
+            for j, z in enumerate(raw):
+                t = Section(z if isinstance(z, Mapping) else {}, s.source, s.key(f"zones.{j}"))
+                zone: dict[str, Any] = {"kind": t.string("kind", "inclusion", choices=FENCE_KINDS)}
+                if t.has("polygon"):
+                    points = t.raw("polygon")
+                    if not isinstance(points, (list, tuple)) or len(points) < 3:
+                        raise t.error("polygon", "3 or more [n, e] vertices", points)
+                    zone["polygon"] = [Section({"v": v}, t.source, t.key(f"polygon.{k}")).vector("v", 2).tolist()
+                                       for k, v in enumerate(points)]  # fmt: skip
+                else:
+                    zone["circle"] = t.vector("circle", 2).tolist()
+                    zone["radius_m"] = t.number("radius_m", positive=True)
+                t.finish()
+                zones.append(zone)
+            a["zones"] = zones
+        elif name == "rally":
+            raw = s.raw("points")
+            if not isinstance(raw, (list, tuple)) or not raw:
+                raise s.error("points", "a non-empty list of [n, e, d] or {lat, lon, alt} rally points", raw)
+            a["points"] = [_point(Section({"w": w}, s.source, s.key(f"points.{j}")), "w") for j, w in enumerate(raw)]
         elif name == "set_param":
             a["param"] = s.string("param")
             a["value"] = s.number("value")
