@@ -178,11 +178,14 @@ class GcsVehicle:
 
     def custom_mode(self) -> int:
         """The custom_mode we report: the autopilot's mode, or GUIDED while the ArduPilot-style
-        GUIDED latch holds (see `request_mode`)."""
+        GUIDED latch holds (see `request_mode`) or, ArduPilot style, while the autopilot holds a
+        target a request gave (its `guided`: a takeoff's hold, a goto) — ArduCopter stays in
+        GUIDED after a GUIDED takeoff, it does not switch to LOITER."""
         mode = self.autopilot.mode
         if self._guided and mode not in (Mode.HOLD, Mode.TAKEOFF):
             self._guided = False
-        if self._guided:
+        held = self.style == "ardupilot" and mode == Mode.HOLD and getattr(self.autopilot, "guided", False)
+        if self._guided or held:
             return self.codec.custom_mode(Mode.OFFBOARD)
         return self.codec.custom_mode(mode)
 

@@ -166,3 +166,30 @@ def test_set_standard_mode_and_current_mode() -> None:
     b.ap.mode = Mode.MISSION
     (cur,) = of_type(b.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_CURRENT_MODE), "CURRENT_MODE")
     assert cur.standard_mode == M.MAV_STANDARD_MODE_MISSION and cur.custom_mode == b.v.codec.custom_mode(Mode.MISSION)
+
+
+def test_a_takeoffs_hold_is_reported_guided_as_arducopter_does() -> None:
+    """ArduCopter stays in GUIDED after a GUIDED takeoff (and a goto), it does not report LOITER: the
+    built-in stack's `guided` says its hold flies a target a request gave. PX4 style: AUTO.LOITER."""
+    from sitl.control import make_estimator
+    from sitl.control.interface import Battery
+    from sitl.control.stack import FlightStack
+    from sitl.world import World
+
+    world = World("iris")
+    stack = FlightStack(world.vehicle, world.environment.home)
+    estimator = make_estimator("truth", world, 0)
+    battery = Battery(16.0, 0.0, 1.0)
+    out = stack.update(world.time_us, estimator.update(world), battery)
+    assert stack.arm().accepted and stack.takeoff(2.0).accepted and stack.guided
+    while stack.mode != Mode.HOLD and world.time_us < 20_000_000:
+        world.step(actuators=out)
+        out = stack.update(world.time_us, estimator.update(world), battery)
+    assert stack.mode == Mode.HOLD and stack.guided
+    ardupilot, px4 = Bench("ardupilot"), Bench("px4")
+    for bench in (ardupilot, px4):
+        bench.v.autopilot = stack
+    assert mavutil.mode_mapping_acm[ardupilot.v.heartbeat().custom_mode] == "GUIDED"
+    assert px4.v.heartbeat().custom_mode == px4.v.codec.custom_mode(Mode.HOLD)
+    assert stack.set_mode(Mode.HOLD).accepted and not stack.guided  # LOITER asked for: LOITER reported
+    assert mavutil.mode_mapping_acm[ardupilot.v.heartbeat().custom_mode] == "LOITER"
