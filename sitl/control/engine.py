@@ -841,14 +841,14 @@ class StackEngine:
             gesture = self.gestures[i].update(sticks, t, self.p)
             if gesture == manual_input.NO_GESTURE:
                 continue
+            # the sample is taken either way; what the gesture asked for is granted or said why not
             refusal = manual_input.gesture_refusal(gesture, self.mode_of(i).value, bool(r.on_ground[i]))
+            if refusal is None and gesture == manual_input.ARM and not r.armed[i]:
+                refusal = self.arm(i)[i] or None
+            elif refusal is None and gesture == manual_input.DISARM and r.armed[i]:
+                refusal = self.disarm(i, force=True)[i] or None
             if refusal is not None:
-                out[i] = refusal
                 self.emit(i, "text", refusal, Severity.CRITICAL)
-            elif gesture == manual_input.ARM and not r.armed[i]:
-                out[i] = self.arm(i)[i]
-            elif gesture == manual_input.DISARM and r.armed[i]:
-                out[i] = self.disarm(i, force=True)[i]
         return out
 
     def sticks_fresh(self, row: int) -> bool:

@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from sitl.control import cascade
 from sitl.control.estimator import make_estimator
 from sitl.control.interface import (
     Battery,
@@ -18,6 +19,7 @@ from sitl.control.interface import (
     Mode,
     Result,
     Setpoint,
+    Sticks,
 )
 from sitl.control.stack import FlightStack
 from sitl.env.geodesy import ned_to_geodetic
@@ -538,3 +540,62 @@ def test_mission_do_set_home_moves_home_and_rtl_returns_there() -> None:
     assert "Home position set" in f.texts()
     assert math.hypot(f.stack.home[0] - 10.0, f.stack.home[1] + 4.0) < 1.0
     assert math.hypot(f.position[0] - 10.0, f.position[1] + 4.0) < 1.0
+
+
+# --- sticks (MANUAL_CONTROL) --------------------------------------------------------------------
+
+
+def _sticks_for(f: Flight, sticks: Sticks, seconds: float) -> None:
+    """MANUAL_CONTROL at 50 Hz for `seconds` of sim time (as a ground station streams it)."""
+    end = f.world.time_us + round(seconds * 1e6)
+    while f.world.time_us < end:
+        assert f.stack.manual_control(sticks, f.world.time_us).accepted
+        f.run(0.02)
+
+
+def test_arm_gesture_arms_and_disarms_in_a_manual_mode_only() -> None:
+    """PX4 ManualControl: throttle low + yaw right held COM_RC_ARM_HYST (1 s) arms in a manual mode,
+    yaw left disarms on the ground; outside a manual mode the gesture is refused."""
+    f = Flight()
+    f.settle()
+    low_right, low_left, centre = Sticks(z=0.0, r=1.0), Sticks(z=0.0, r=-1.0), Sticks(z=0.0)
+    assert f.stack.set_mode(Mode.HOLD).accepted
+    _sticks_for(f, low_right, 1.2)
+    assert not f.stack.armed and "switch to a manual mode" in f.texts()
+    assert f.stack.set_mode(Mode.POSITION).accepted
+    _sticks_for(f, centre, 0.2)
+    _sticks_for(f, low_right, 0.5)
+    assert not f.stack.armed  # not held long enough yet
+    _sticks_for(f, low_right, 0.7)
+    assert f.stack.armed
+    _sticks_for(f, centre, 0.5)
+    _sticks_for(f, low_left, 1.2)
+    assert not f.stack.armed
+
+
+def test_stabilized_and_acro_fly_the_sticks_and_losing_them_returns() -> None:
+    """Stabilized: roll stick ½ → roll ½ · MPC_MAN_TILT_MAX; Acro: yaw stick → a yaw rate; the sticks
+    stop → after COM_RC_LOSS_T "Manual control lost" and NAV_RCL_ACT 2 (RTL)."""
+    f = Flight(params={"RTL_RETURN_ALT": 8.0})
+    f.takeoff(8.0)
+    hover = f.stack.parameters["MPC_THR_HOVER"]
+    _sticks_for(f, Sticks(z=0.5), 0.2)
+    assert f.stack.set_mode(Mode.STABILIZED).accepted
+    _sticks_for(f, Sticks(y=0.5, z=0.5), 1.0)
+    roll = math.degrees(math.atan2(2 * (f.estimate.attitude[0] * f.estimate.attitude[1] + f.estimate.attitude[2]
+                                        * f.estimate.attitude[3]), 1 - 2 * (f.estimate.attitude[1] ** 2
+                                                                             + f.estimate.attitude[2] ** 2)))  # fmt: skip
+    assert roll == pytest.approx(0.5 * f.stack.parameters["MPC_MAN_TILT_MAX"], abs=1.5)
+    _sticks_for(f, Sticks(z=0.5), 1.0)  # level again, thrust at mid stick = MPC_THR_HOVER
+    assert f.stack.rows.setpoint[0, cascade.S_THRUST] == pytest.approx(hover)
+    assert f.stack.set_mode(Mode.ACRO).accepted
+    _sticks_for(f, Sticks(r=0.5, z=hover), 1.0)
+    rate = float(f.world.state.body_rate[0, 2])
+    expected = f.stack.rows.setpoint[0, cascade.S_BODY_RATE + 2]
+    assert expected > 0.3 and rate == pytest.approx(expected, rel=0.15)
+    assert f.stack.set_mode(Mode.POSITION).accepted
+    _sticks_for(f, Sticks(z=0.5), 2.0)
+    f.run(1.0)  # no more sticks
+    assert "Manual control lost" in f.texts()
+    assert f.stack.mode == Mode.RTL
+    assert not f.stack.set_mode(Mode.STABILIZED).accepted  # no manual mode without stick input
