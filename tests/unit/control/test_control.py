@@ -23,6 +23,7 @@ from sitl.control.interface import (
 )
 from sitl.control.stack import FlightStack
 from sitl.env.geodesy import ned_to_geodetic
+from sitl.model.quaternion import to_euler
 from sitl.world import World
 
 VEHICLES = ["iris", "x500", "crazyflie", "hexa_x"]
@@ -582,9 +583,7 @@ def test_stabilized_and_acro_fly_the_sticks_and_losing_them_returns() -> None:
     _sticks_for(f, Sticks(z=0.5), 0.2)
     assert f.stack.set_mode(Mode.STABILIZED).accepted
     _sticks_for(f, Sticks(y=0.5, z=0.5), 1.0)
-    roll = math.degrees(math.atan2(2 * (f.estimate.attitude[0] * f.estimate.attitude[1] + f.estimate.attitude[2]
-                                        * f.estimate.attitude[3]), 1 - 2 * (f.estimate.attitude[1] ** 2
-                                                                             + f.estimate.attitude[2] ** 2)))  # fmt: skip
+    roll = math.degrees(to_euler(*(float(c) for c in f.estimate.attitude))[0])
     assert roll == pytest.approx(0.5 * f.stack.parameters["MPC_MAN_TILT_MAX"], abs=1.5)
     _sticks_for(f, Sticks(z=0.5), 1.0)  # level again, thrust at mid stick = MPC_THR_HOVER
     assert f.stack.rows.setpoint[0, cascade.S_THRUST] == pytest.approx(hover)
