@@ -13,8 +13,9 @@ evidence, so a batch row's failure reads exactly as the per-run result's.
 What is vectorized (anything else is refused by `check_batchable` with the event or check named;
 `sitl sweep --batch` then runs one seed per run):
 - controller "builtin", estimator "truth";
-- commands arm, disarm, takeoff, goto, hold, land, rtl, mission, setpoint (offboard, streamed as
-  the runner streams it), set_param at fixed times (`at`); the stack's failsafes as it flies them;
+- commands arm, disarm, takeoff, goto, hold, land, rtl, mode, mission, setpoint (offboard,
+  position/velocity or attitude, streamed as the runner streams it), sticks (streamed), fence,
+  rally, set_param at fixed times (`at`); the stack's failsafes as it flies them;
 - faults motor, actuator, sensor, gps, mag_disturbance, battery; environment wind, gust,
   turbulence — at fixed times, for a duration or the rest of the run (no `when`/`until`); the
   stack's motor failure detection and re-allocation run on every row
