@@ -359,7 +359,8 @@ def world_arrays(world: Any, prefix: str = "") -> dict[str, Any]:
 
 
 def stack_arrays(stack: Any, prefix: str = "") -> dict[str, Any]:
-    return {f"{prefix}stack.out": stack._out, f"{prefix}stack.state": stack._state, f"{prefix}stack.home": stack.home}
+    rows = stack.rows
+    return {f"{prefix}stack.out": rows.actuators, f"{prefix}stack.state": rows.state, f"{prefix}stack.home": stack.home}
 
 
 class PackCheck(logging.Handler):

@@ -126,7 +126,10 @@ def test_mavproxy_fence_and_rally_modules(tmp_path: Path) -> None:
             console.type("rally add 25")
             wait_for(lambda: len(receiver.rally) == 1, 30, "MAVProxy's rally point at the autopilot")
 
-            stack.fence_breached = True  # what an enforcing autopilot reports: SYS_STATUS GEOFENCE unhealthy
+            # the breach the stack reports (its fence here is the receiver's, so the stack does not
+            # re-check it): SYS_STATUS GEOFENCE unhealthy
+            stack.rows.fence_rules[0] = geofence.INSIDE_EXCLUSION
+            assert stack.fence_breached
             console.expect(r"fence breach", 20)
         finally:
             console.close()
