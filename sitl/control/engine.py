@@ -10,7 +10,7 @@ Each `update` (every sim step), over all rows (`sitl.control.rows.StackRows`):
 4. the mission rows (`mission.Mission`, Python per row: item lists);
 5. `guide_rows`: each armed row's mode writes its setpoint row — hold, takeoff, land
    (`flight_tasks`), RTL and offboard (`navigator`) — and its yaw/speed/flag columns, and says
-   whether it wants to be airborne and what its landed state is;
+   whether it wants to be airborne and what its landed state is (`flight_mode_manager`);
 6. `cascade.cascade` once for all rows;
 7. landed-state events and auto-disarm (`commander.auto_disarm`).
 Python decides what happens to the few rows where something happened; the kernels do the
@@ -27,16 +27,17 @@ import numpy as np
 
 from sitl.control import cascade, commander, failure, geofence, manual_input, navigator, offboard, rally
 from sitl.control.commander import KEEP, LANDED, arming_failures, arming_reasons, auto_disarm, failsafe_triggers
-from sitl.control.failure_detector import MotorFailureDetector
-from sitl.control.flight_tasks import (
-    braking_point,
-    descend_blind_row,
-    descend_row,
-    descent_speed,
-    hold_at_row,
-    hold_row,
-    takeoff_done,
+from sitl.control.flight_mode_manager import (
+    RTL_LANDING,
+    T_DOWN,
+    T_LAND_ALT1,
+    T_LAND_ALT2,
+    T_LAND_SPEED,
+    TAKEOFF_DONE,
+    TASK_PARAMS,
+    guide_rows,
 )
+from sitl.control.flight_tasks import braking_point, descend_row, descent_speed, hold_at_row
 from sitl.control.interface import Event, LandedState, MissionItem, Mode, Setpoint, Severity, Sticks
 from sitl.control.land_detector import detect_landing, detect_row
 from sitl.control.mission import Mission
@@ -47,7 +48,6 @@ from sitl.control.rows import (
     HOLD,
     IN_AIR,
     LAND,
-    LANDING,
     MISSION,
     MODES,
     O_ACCEL,
@@ -65,7 +65,6 @@ from sitl.control.rows import (
     STABILIZED,
     STICK_MODES,
     TAKEOFF,
-    TAKING_OFF,
     StackRows,
 )
 from sitl.env.geodesy import Home
@@ -74,29 +73,12 @@ from sitl.model.quaternion import yaw_of
 from sitl.model.rotor import command_to_speed
 from sitl.vehicle import Vehicle
 
-CLIMB_MARGIN = 0.3  # m: a target this far above a landed vehicle means "take off"
-
-# the parameters the per-step kernel reads, as one vector (`StackEngine.task_params`)
-TASK_PARAMS = ("MPC_XY_CRUISE", "MPC_TKO_SPEED", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_LAND_ALT1",
-               "MPC_LAND_ALT2", "MPC_LAND_SPEED", "RTL_RETURN_ALT", "NAV_MC_ALT_RAD", "NAV_ACC_RAD",
-               "MPC_XY_VEL_MAX")  # fmt: skip
-(T_CRUISE, T_TKO_SPEED, T_UP, T_DOWN, T_LAND_ALT1, T_LAND_ALT2, T_LAND_SPEED, T_RTL_ALT, T_ALT_RAD, T_ACC_RAD,
- T_VEL_MAX) = range(len(TASK_PARAMS))  # fmt: skip
 _TASK_INDEX = {name: i for i, name in enumerate(TASK_PARAMS)}
 _FAILSAFE_INDEX = {name: i for i, name in enumerate(commander.FAILSAFE_PARAMS)}
 
 # NAV_RCL_ACT's actions by name (`StackEngine._fail_to`)
 _RCL_ACTIONS = {manual_input.RCL_HOLD: "hold", manual_input.RCL_RTL: "rtl", manual_input.RCL_LAND: "land",
                 manual_input.RCL_TERMINATE: "terminate", manual_input.RCL_DISARM: "disarm"}  # fmt: skip
-
-# what `guide_rows` reports per row (bits)
-TAKEOFF_DONE, RTL_LANDING = 1, 2
-
-_S_YAW, _S_YAW_RATE, _S_SPEED_XY = cascade.S_YAW, cascade.S_YAW_RATE, cascade.S_SPEED_XY
-_S_SPEED_UP, _S_SPEED_DOWN, _S_FLAGS = cascade.S_SPEED_UP, cascade.S_SPEED_DOWN, cascade.S_FLAGS
-_FLAG_IDLE, _FLAG_GROUNDED = cascade.FLAG_IDLE, cascade.FLAG_GROUNDED
-_FLAG_ATTITUDE, _FLAG_RATES, _S_THRUST = cascade.FLAG_ATTITUDE, cascade.FLAG_RATES, cascade.S_THRUST
-LIFT_THRUST = 0.1  # a directly flown collective above this wants the air (PX4's land detector: low thrust)
 _SHAPE3, _SHAPE4, _FLOAT = (3,), (4,), np.dtype(np.float64)
 
 
@@ -152,133 +134,6 @@ def load_estimate_row(
     )  # fmt: skip
 
 
-@njit
-def guide_rows(
-    mode: np.ndarray,
-    armed: np.ndarray,
-    valid: np.ndarray,
-    finite: np.ndarray,
-    on_ground: np.ndarray,
-    est: np.ndarray,
-    sp: np.ndarray,
-    home: np.ndarray,
-    takeoff_target: np.ndarray,
-    yaw: np.ndarray,
-    yaw_rate: np.ndarray,
-    speed_xy: np.ndarray,
-    goto_speed: np.ndarray,
-    landing: np.ndarray,
-    rtl_phase: np.ndarray,
-    rtl_destination: np.ndarray,
-    offboard: np.ndarray,
-    manual: np.ndarray,
-    task_flags: np.ndarray,
-    mission_active: np.ndarray,
-    mission_takeoff: np.ndarray,
-    no_yaw: np.ndarray,
-    tp: np.ndarray,
-    events: np.ndarray,
-    landed_state: np.ndarray,
-) -> bool:
-    """Every armed row's guidance for its mode (MISSION rows are written by their `Mission`
-    before), then its setpoint scalars (yaw, yaw rate, speed limits, flags) and the landed state
-    it is in (`landed_state`, MAV_LANDED_STATE); `events[i]` gets `TAKEOFF_DONE` (the row
-    switched to HOLD) and `RTL_LANDING` bits. Disarmed rows: flag IDLE only. Returns whether any
-    row has an event."""
-    cruise = tp[T_CRUISE]
-    any_event = False
-    for i in range(mode.shape[0]):
-        events[i] = 0
-        s = sp[i]
-        if not armed[i]:
-            s[_S_FLAGS] = _FLAG_IDLE
-            continue
-        e = est[i]
-        m = mode[i]
-        mode_flags = 0
-        if manual[i]:  # the sticks wrote this row's setpoint (`StackEngine._fly_sticks`)
-            mode_flags = task_flags[i]
-        elif m in (POSITION, HOLD):
-            hold_row(s)
-            yaw_rate[i] = 0.0
-            speed_xy[i] = cruise if math.isnan(goto_speed[i]) else goto_speed[i]
-        elif m == TAKEOFF:
-            tz = takeoff_target[i, 2]
-            hold_at_row(s, takeoff_target[i, 0], takeoff_target[i, 1], tz)
-            yaw_rate[i] = 0.0
-            speed_xy[i] = cruise
-            if takeoff_done(e[2], tz):
-                events[i] |= TAKEOFF_DONE
-                mode[i] = m = HOLD
-                landing[i] = False
-        elif m == LAND:
-            landing[i] = True
-            down = descent_speed(home[i, 2] - e[2], tp[T_LAND_ALT1], tp[T_LAND_ALT2], tp[T_DOWN], tp[T_LAND_SPEED])
-            if not valid[i]:
-                descend_blind_row(s, e, down)
-            else:
-                descend_row(s, s[0], s[1], down)
-            yaw_rate[i] = 0.0
-            speed_xy[i] = cruise
-        elif m == RTL:
-            before = rtl_phase[i]
-            if before != navigator.NONE:
-                phase = navigator.rtl_row(before, e, rtl_destination[i], s, tp[T_RTL_ALT], tp[T_ALT_RAD],
-                                          tp[T_ACC_RAD], tp[T_LAND_ALT1], tp[T_LAND_ALT2], tp[T_DOWN],
-                                          tp[T_LAND_SPEED])  # fmt: skip
-                rtl_phase[i] = phase
-                yaw_rate[i] = 0.0
-                speed_xy[i] = cruise
-                if phase == navigator.LAND:
-                    if before != navigator.LAND:
-                        events[i] |= RTL_LANDING
-                    landing[i] = True
-        elif m == OFFBOARD:
-            speed_xy[i] = tp[T_VEL_MAX]
-            yaw[i], yaw_rate[i], mode_flags = navigator.offboard_row(offboard[i], e, s, yaw[i], yaw_rate[i])
-        if events[i] != 0:
-            any_event = True
-        # does the row want to be airborne? (else a landed row idles on the ground)
-        tz = s[2]
-        if landing[i]:
-            wants_air = False
-        elif mode_flags & (_FLAG_ATTITUDE | _FLAG_RATES):  # a collective flown directly: up once it lifts
-            wants_air = s[_S_THRUST] > LIFT_THRUST
-        elif m == TAKEOFF:
-            wants_air = True
-        elif m == MISSION:
-            wants_air = mission_active[i]
-        elif math.isfinite(tz):
-            wants_air = tz < e[2] - CLIMB_MARGIN
-        else:
-            wants_air = s[5] < -0.1
-        flags = mode_flags
-        if on_ground[i]:
-            flags |= _FLAG_GROUNDED if wants_air else _FLAG_IDLE
-        if not finite[i]:
-            flags = _FLAG_IDLE
-        s[_S_FLAGS] = flags
-        if not manual[i]:  # (the sticks set a manual row's heading and speed limits themselves)
-            if no_yaw[i]:  # re-allocated without yaw (it spins): no heading to chase, no yaw error to wrap
-                s[_S_YAW] = math.nan
-                s[_S_YAW_RATE] = 0.0
-            else:
-                s[_S_YAW] = yaw[i]
-                s[_S_YAW_RATE] = yaw_rate[i]
-            s[_S_SPEED_XY] = speed_xy[i]
-            s[_S_SPEED_UP] = tp[T_TKO_SPEED] if m == TAKEOFF else tp[T_UP]
-            s[_S_SPEED_DOWN] = tp[T_DOWN]
-        if on_ground[i]:
-            landed_state[i] = TAKING_OFF if wants_air else ON_GROUND
-        elif m == TAKEOFF or (m == MISSION and mission_takeoff[i]):
-            landed_state[i] = TAKING_OFF
-        elif landing[i]:
-            landed_state[i] = LANDING
-        else:
-            landed_state[i] = IN_AIR
-    return any_event
-
-
 def hover_command_thrust(vehicle: Vehicle, u: float) -> float:
     """Rotor thrust (N) at command u through the vehicle's command curve."""
     omega = command_to_speed(u, *vehicle.curve)
@@ -316,8 +171,6 @@ class StackEngine:
         self.origin = home
         self.rows = rows = StackRows.for_vehicle(vehicle, n)
         self.est, self.sp = rows.estimate, rows.setpoint
-        self.base_rotors = rows.rotors.copy()
-        self.base_force_max = float(rows.vehicle[0, cascade.V_FORCE_MAX])
         self._hover_u = float(np.mean(vehicle.hover_commands()))
         self.task_params = np.zeros(len(TASK_PARAMS))
         self.failsafe_params = np.zeros(len(commander.FAILSAFE_PARAMS))
@@ -352,14 +205,9 @@ class StackEngine:
         self._fence_test_point = np.zeros((n, 3))
         self._fence_target = np.zeros((n, 3))
         # motor failure (ESC telemetry → detector → re-allocation; sitl.control.failure)
-        self.detector = MotorFailureDetector(vehicle, n)
-        self.channels = [r.channel for r in vehicle.mixer.rotors]
-        self.failed: list[list[int]] = [[] for _ in range(n)]  # rotors flagged per row this flight
-        self.reallocations: list[failure.Reallocation | None] = [None] * n
-        self.any_reallocated = False
+        self.motors = failure.MotorFailures(vehicle, rows)
         self.sent = np.zeros((n, vehicle.channel_count))  # the commands last returned
         self._zeros = np.zeros((n, vehicle.channel_count))
-        self._watching = np.zeros(n, bool)  # the detector's rows when FD_ACT_EN is off: none
         self._codes = np.zeros(n, np.int64)
         self._triggers = np.zeros(n, np.int64)
         self._task_events = np.zeros(n, np.int64)
@@ -595,7 +443,7 @@ class StackEngine:
             r.landing[i] = False
             r.state[i] = 0.0
             r.battery_level[i] = 0
-            self._restore_allocation(i)
+            self.motors.restore(i)
             if self.have_estimate:
                 r.yaw[i] = self.current_yaw(i)
                 if r.mode[i] in (POSITION, HOLD):
@@ -935,7 +783,8 @@ class StackEngine:
         self.last_update = self.now = int(time_us)
         self.have_estimate = True
         if motor_speeds is not None:
-            self._check_motors(dt, motor_speeds)
+            for row, text, severity in self.motors.check(self.now, dt, self.sent, motor_speeds, self.p):
+                self.emit(row, "text", text, severity)
         return dt
 
     def _step(self, dt: float) -> np.ndarray:
@@ -974,7 +823,7 @@ class StackEngine:
             for i in np.flatnonzero(self._task_events):
                 self._task_event(int(i), int(self._task_events[i]))
         cascade.cascade(self.est, self.sp, r.gains, r.vehicle, r.rotors, r.state, dt, r.actuators, r.diagnostics)
-        if self.any_reallocated:
+        if self.motors.any_reallocated:
             r.actuators[r.removed] = 0.0
         if single:
             if self._landed_next[0] != r.landed_state[0]:
@@ -1101,59 +950,3 @@ class StackEngine:
             self.missions[row].landed()
         else:
             self.disarm_row(row, "No takeoff: auto-disarmed")
-
-    # --- motor failure ---------------------------------------------------------------------------
-    def _check_motors(self, dt: float, motor_speeds: np.ndarray) -> None:
-        """PX4 FailureDetector (motor status from ESC telemetry), while armed; see
-        `sitl.control.failure_detector`."""
-        p = self.p
-        speeds = motor_speeds if motor_speeds.dtype == np.float64 else motor_speeds.astype(float)
-        if speeds.shape != (self.count, self.vehicle.rotor_count):
-            return
-        watching = self.rows.armed if p["FD_ACT_EN"] >= 1 else self._watching  # (all False)
-        limits = (p["FD_ACT_MOT_THR"], p["FD_ACT_MOT_SPD"], p["FD_ACT_MOT_TOUT"] * 1e-3)
-        if self.detector.step_rows(self.now, dt, self.sent, speeds, limits, watching):
-            for row, rotor in zip(*np.nonzero(self.detector.flagged), strict=True):
-                self._motor_failed(int(row), int(rotor))
-
-    def _motor_failed(self, row: int, rotor: int) -> None:
-        """PX4 ControlAllocator::check_for_motor_failures with CA_FAILURE_MODE = 1: the first
-        failed motor is removed from the effectiveness matrix and B⁺ recomputed (`failure.reallocate`);
-        later failures are reported, not handled (PX4 handles only the first)."""
-        r = self.rows
-        self.failed[row].append(rotor)
-        motor = self.channels[rotor] + 1
-        if self.p["CA_FAILURE_MODE"] < 1:
-            self.emit(row, "text", f"Motor {motor} failure detected", Severity.CRITICAL)
-            return
-        if self.reallocations[row] is not None:
-            self.emit(row, "text", f"Motor {motor} failure detected: not handled", Severity.CRITICAL)
-            return
-        a = failure.reallocate(self.vehicle, [rotor])
-        self.reallocations[row] = a
-        self.any_reallocated = True
-        r.no_yaw[row] = not a.yaw
-        r.rotors[row, :, cascade.R_ALLOC : cascade.R_ALLOC + 6] = a.allocation
-        r.vehicle[row, cascade.V_FORCE_MAX] = min(self.base_force_max, a.max_collective)
-        for k in a.removed:
-            r.removed[row, self.channels[k]] = True
-        if not a.controllable:
-            left = self.vehicle.rotor_count - 1
-            self.emit(row, "text", f"Motor {motor} failure: {left} rotors cannot hold attitude", Severity.CRITICAL)
-            return
-        self.emit(row, "text", f"Motor {motor} failure detected, reallocating", Severity.CRITICAL)
-        motors = ",".join(str(self.channels[i] + 1) for i in a.used)
-        self.emit(row, "text", f"Allocation on motors {motors}" + ("" if a.yaw else ", yaw uncontrolled"),
-                  Severity.WARNING if a.yaw else Severity.CRITICAL)  # fmt: skip
-
-    def _restore_allocation(self, row: int) -> None:
-        """A new flight (arming): the vehicle's own B⁺ and a fresh detector."""
-        r = self.rows
-        r.rotors[row] = self.base_rotors[row]
-        r.vehicle[row, cascade.V_FORCE_MAX] = self.base_force_max
-        r.no_yaw[row] = False
-        r.removed[row] = False
-        self.reallocations[row] = None
-        self.failed[row] = []
-        self.detector.reset(self.mask(row))
-        self.any_reallocated = any(a is not None for a in self.reallocations) if self.count > 1 else False

@@ -22,8 +22,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl.control import cascade
 from sitl.control.allocation import rotor_thrust_range
 from sitl.control.failure_detector import MotorFailureDetector
+from sitl.control.interface import Severity
+from sitl.control.rows import StackRows
 from sitl.vehicle import Vehicle
 
 AXES_FULL = (2, 3, 4, 5)  # wrench rows F_z, M_x, M_y, M_z
@@ -31,7 +34,7 @@ AXES_NO_YAW = (2, 3, 4)  # F_z, M_x, M_y: yaw left to spin (PX4 gives yaw the lo
 SHARE_MIN = 0.1  # a rotor asked for less than this fraction of the largest hover share is dropped too
 HOVER_MARGIN = 0.9  # hover must leave each rotor ≥ 10 % of its top thrust for control
 
-__all__ = ["MotorFailureDetector", "Reallocation", "command_speed", "reallocate"]
+__all__ = ["MotorFailureDetector", "MotorFailures", "Reallocation", "command_speed", "reallocate"]
 
 
 def command_speed(vehicle: Vehicle, u: np.ndarray) -> np.ndarray:
@@ -125,3 +128,81 @@ def reallocate(vehicle: Vehicle, failed: set[int] | list[int] | tuple[int, ...])
         weight * top / t_max if top > 0.0 else math.inf,
         t_max / top if top > 0.0 else 0.0,
     )
+
+
+class MotorFailures:
+    """The two halves over the N rows of a stack (`sitl.control.rows.StackRows`): each step the
+    detector watches every armed row (FD_ACT_EN); a flagged motor is removed from that row's
+    allocation (CA_FAILURE_MODE 1: the first one only, as PX4) and its channel zeroed after the
+    cascade (`rows.removed`); arming restores the vehicle's own B⁺. `check` answers with the
+    STATUSTEXTs the stack announces, (row, text, severity)."""
+
+    def __init__(self, vehicle: Vehicle, rows: StackRows) -> None:
+        n = rows.count
+        self.vehicle, self.rows = vehicle, rows
+        self.detector = MotorFailureDetector(vehicle, n)
+        self.channels = [r.channel for r in vehicle.mixer.rotors]
+        self.failed: list[list[int]] = [[] for _ in range(n)]  # rotors flagged per row this flight
+        self.reallocations: list[Reallocation | None] = [None] * n
+        self.any_reallocated = False
+        self.base_rotors = rows.rotors.copy()
+        self.base_force_max = float(rows.vehicle[0, cascade.V_FORCE_MAX])
+        self._not_watching = np.zeros(n, bool)  # the detector's rows when FD_ACT_EN is off: none
+
+    def check(
+        self, now: int, dt: float, sent: np.ndarray, speeds: np.ndarray, p: dict[str, float]
+    ) -> list[tuple[int, str, Severity]]:
+        """One detector step on the ESC telemetry `speeds` (N, rotors) rad/s against the commands
+        last `sent` (N, channels); the texts of the motors flagged now (a wrong shape: nothing)."""
+        speeds = speeds if speeds.dtype == np.float64 else speeds.astype(float)
+        if speeds.shape != (self.rows.count, self.vehicle.rotor_count):
+            return []
+        watching = self.rows.armed if p["FD_ACT_EN"] >= 1 else self._not_watching
+        limits = (p["FD_ACT_MOT_THR"], p["FD_ACT_MOT_SPD"], p["FD_ACT_MOT_TOUT"] * 1e-3)
+        if not self.detector.step_rows(now, dt, sent, speeds, limits, watching):
+            return []
+        texts: list[tuple[int, str, Severity]] = []
+        for row, rotor in zip(*np.nonzero(self.detector.flagged), strict=True):
+            texts.extend(self._failed(int(row), int(rotor), p))
+        return texts
+
+    def _failed(self, row: int, rotor: int, p: dict[str, float]) -> list[tuple[int, str, Severity]]:
+        """PX4 ControlAllocator::check_for_motor_failures with CA_FAILURE_MODE = 1: the first
+        failed motor is removed from the effectiveness matrix and B⁺ recomputed (`reallocate`);
+        later failures are reported, not handled (PX4 handles only the first)."""
+        r = self.rows
+        self.failed[row].append(rotor)
+        motor = self.channels[rotor] + 1
+        if p["CA_FAILURE_MODE"] < 1:
+            return [(row, f"Motor {motor} failure detected", Severity.CRITICAL)]
+        if self.reallocations[row] is not None:
+            return [(row, f"Motor {motor} failure detected: not handled", Severity.CRITICAL)]
+        a = reallocate(self.vehicle, [rotor])
+        self.reallocations[row] = a
+        self.any_reallocated = True
+        r.no_yaw[row] = not a.yaw
+        r.rotors[row, :, cascade.R_ALLOC : cascade.R_ALLOC + 6] = a.allocation
+        r.vehicle[row, cascade.V_FORCE_MAX] = min(self.base_force_max, a.max_collective)
+        for k in a.removed:
+            r.removed[row, self.channels[k]] = True
+        if not a.controllable:
+            left = self.vehicle.rotor_count - 1
+            return [(row, f"Motor {motor} failure: {left} rotors cannot hold attitude", Severity.CRITICAL)]
+        motors = ",".join(str(self.channels[i] + 1) for i in a.used)
+        return [(row, f"Motor {motor} failure detected, reallocating", Severity.CRITICAL),
+                (row, f"Allocation on motors {motors}" + ("" if a.yaw else ", yaw uncontrolled"),
+                 Severity.WARNING if a.yaw else Severity.CRITICAL)]  # fmt: skip
+
+    def restore(self, row: int) -> None:
+        """A new flight (arming): the vehicle's own B⁺ and a fresh detector."""
+        r = self.rows
+        r.rotors[row] = self.base_rotors[row]
+        r.vehicle[row, cascade.V_FORCE_MAX] = self.base_force_max
+        r.no_yaw[row] = False
+        r.removed[row] = False
+        self.reallocations[row] = None
+        self.failed[row] = []
+        mask = np.zeros(r.count, bool)
+        mask[row] = True
+        self.detector.reset(mask)
+        self.any_reallocated = any(a is not None for a in self.reallocations)

@@ -2,7 +2,7 @@
 flight_mode_manager/tasks`: FlightTaskAuto's braking point on loiter entry, the land speed
 profile of FlightTaskAuto/Descend, Descend without a position estimate).
 
-Compiled functions of one row (`hold_row`, `descend_row`, …) that `engine.guide_rows` calls for
+Compiled functions of one row (`hold_row`, `descend_row`, …) that `flight_mode_manager.guide_rows` calls for
 every row in the mode that uses them, and the mission (`mission_runner`) for its items, so one
 vehicle and N vehicles compute the same bits. They write the cascade's setpoint row in place (its
 target, velocity and acceleration columns); the caller keeps the scalars (yaw rate, speed limit).

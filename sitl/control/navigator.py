@@ -1,6 +1,6 @@
 """Navigator: return to launch and offboard (PX4 `src/modules/navigator/rtl.cpp`, RTL_RETURN_ALT /
 NAV_ACC_RAD / NAV_MC_ALT_RAD; the offboard setpoint handling of `mc_pos_control` /
-`FlightTaskOffboard`), one row's step, compiled: `engine.guide_rows` calls them for the rows
+`FlightTaskOffboard`), one row's step, compiled: `flight_mode_manager.guide_rows` calls them for the rows
 in RTL or OFFBOARD. The mission items are `sitl.control.mission_runner.Mission`'s (per vehicle,
 Python: item lists).
 

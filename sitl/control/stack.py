@@ -111,12 +111,12 @@ class FlightStack:
     @property
     def failed_motors(self) -> tuple[int, ...]:
         """Rotors (mixer order, PX4 motor = channel + 1) the failure detector flagged this flight."""
-        return tuple(self.engine.failed[0])
+        return tuple(self.engine.motors.failed[0])
 
     @property
     def reallocation(self) -> failure.Reallocation | None:
         """The allocation in use after a motor failure (None: the vehicle's own B⁺)."""
-        return self.engine.reallocations[0]
+        return self.engine.motors.reallocations[0]
 
     @property
     def diagnostics(self) -> np.ndarray:

@@ -236,8 +236,8 @@ def test_a_motor_failure_batches_bit_identical_to_per_run() -> None:
     check_batchable(sc)
     run = BatchRun(sc, seeds, {})
     run.run()
-    assert all(a is not None for a in run.stack.reallocations) and run.stack.rows.no_yaw.all()
-    assert run.stack.failed == [[0], [0]]
+    assert all(a is not None for a in run.stack.motors.reallocations) and run.stack.rows.no_yaw.all()
+    assert run.stack.motors.failed == [[0], [0]]
     batch = run.results(0.0)
     per_run = [sweep.run_one(sc, s, {}) for s in seeds]
     assert all(r.error is None for r in per_run)
