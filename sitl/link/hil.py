@@ -56,8 +56,15 @@ class HilEncoder:
         self._sensor_frame = wire.HilSensorFrame()
         self._gps_frame = wire.HilGpsFrame()
         self._truth_frame = wire.HilStateQuaternionFrame()
+        self._pair_buf = np.zeros(2 * 280, dtype=np.uint8)  # two MAVLink 2 frames at most
+        self._pack_pair(mavlink.MAVLink(None), 0, 0)  # compile or load the kernel now, not in a running clock
         self._truth_floats = np.zeros(3)  # rollspeed, pitchspeed, yawspeed
         self._truth_ints = np.zeros(11, dtype=np.int64)  # lat … zacc, in HIL_STATE_QUATERNION's order
+
+    @property
+    def sensor_pending(self) -> bool:
+        """Whether `hil_sensor` / `truth_and_sensor` would send a HIL_SENSOR now."""
+        return self._fields != 0
 
     @property
     def imu_pending(self) -> bool:
@@ -134,6 +141,83 @@ class HilEncoder:
         return self._truth_frame.pack(
             link, truth.time_us, truth.attitude[i], p, q, r, lat, lon, alt, vx, vy, vz, ias, tas, ax, ay, az
         )
+
+    def truth_and_sensor(self, link: mavlink.MAVLink, time_us: int, truth: Truth | None, gravity: float) -> bytes:
+        """HIL_STATE_QUATERNION of `truth` (None: not due) then HIL_SENSOR as `hil_sensor` makes it,
+        in one kernel call: the lockstep loop's every step. The same bytes, sequence numbers and
+        clearing as `hil_state_quaternion` followed by `hil_sensor`, which it falls back to when the
+        link signs or a value is refused (so a refusal raises exactly as theirs do)."""
+        fields = self._fields
+        if link.signing.sign_outgoing or (fields == 0 and truth is None):
+            return self._one_by_one(link, time_us, truth, gravity)
+        seq = link.seq
+        n = self._pack_pair(link, time_us, fields, truth, gravity)
+        if n < 0:
+            return self._one_by_one(link, time_us, truth, gravity)
+        self._fields = 0
+        link.seq = (seq + (truth is not None) + (fields != 0)) & 0xFF
+        return self._pair_buf[:n].tobytes()
+
+    def _pack_pair(self, link: mavlink.MAVLink, time_us: int, fields: int, truth: Truth | None = None,
+                   gravity: float = 0.0) -> int:  # fmt: skip
+        pressure, altitude, temperature = self._baro
+        if truth is None:
+            return _truth_and_sensor(
+                self._pair_buf, self._truth_frame.layout.table, self._sensor_frame.layout.table, link.seq,
+                link.srcSystem, link.srcComponent, False, self.i, _NO_ROWS, _NO_ROWS, _NO_ROWS, _NO_ROWS, _NO_ROWS,
+                _NO_WIND, _ZERO3, _EYE3, 0.0, time_us, fields, self._accel, self._gyro, self._mag, pressure,
+                self._diff, altitude, temperature,
+            )  # fmt: skip
+        home = truth.home
+        return _truth_and_sensor(
+            self._pair_buf, self._truth_frame.layout.table, self._sensor_frame.layout.table, link.seq,
+            link.srcSystem, link.srcComponent, True, self.i, truth.attitude, truth.body_rate, truth.position,
+            truth.velocity, truth.specific_force, truth.wind, home.ecef, home.ned_from_ecef, gravity, time_us, fields,
+            self._accel, self._gyro, self._mag, pressure, self._diff, altitude, temperature,
+        )  # fmt: skip
+
+    def _one_by_one(self, link: mavlink.MAVLink, time_us: int, truth: Truth | None, gravity: float) -> bytes:
+        truth_frame = b"" if truth is None else self.hil_state_quaternion(link, truth, gravity)
+        return truth_frame + (self.hil_sensor(link, time_us) or b"")
+
+
+# stand-ins for the truth arrays when HIL_STATE_QUATERNION is not due (strided, as the state's
+# views are: the same compiled specialisation serves both)
+_NO_ROWS = np.zeros((1, 8))[:, :4]
+_NO_WIND = np.zeros((1, 3))
+_ZERO3 = np.zeros(3)
+_EYE3 = np.eye(3)
+
+
+@njit
+def _truth_and_sensor(out, truth_table, sensor_table, seq, system, component, truth_due, i, attitude, body_rate,
+                      position, velocity, specific_force, wind, home_ecef, ned_from_ecef, gravity, time_us, fields,
+                      accel, gyro, mag, pressure, diff, altitude, temperature):  # fmt: skip
+    """`HilEncoder.truth_and_sensor`'s frames into `out`: HIL_STATE_QUATERNION (when due) with
+    sequence `seq`, then HIL_SENSOR (when `fields`) with the next; their total length, or −1 when
+    either refused a value (nothing is taken as sent then)."""
+    n = 0
+    if truth_due:
+        floats = np.empty(3)
+        ints = np.empty(11, dtype=np.int64)
+        _truth_fields(i, attitude, body_rate, position, velocity, specific_force, wind, home_ecef, ned_from_ecef,
+                      gravity, floats, ints)  # fmt: skip
+        n = wire.hil_state_quaternion_kernel(
+            out, truth_table, seq, system, component, False, time_us, attitude[i], floats[0], floats[1], floats[2],
+            ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[6], ints[7], ints[8], ints[9], ints[10],
+        )  # fmt: skip
+        if n < 0:
+            return -1
+        seq = (seq + 1) & 0xFF
+    if fields != 0:
+        m = wire.hil_sensor_kernel(
+            out[n:], sensor_table, seq, system, component, False, time_us, accel, gyro, mag, pressure, diff,
+            altitude, temperature, fields, 0,
+        )  # fmt: skip
+        if m < 0:
+            return -1
+        n += m
+    return n
 
 
 @njit

@@ -103,6 +103,7 @@ class VehicleServer:
         self._next_truth_us = 0
         self._next_heartbeat_us = 0
         self._controls = np.zeros(world.vehicle.channel_count)
+        self._frame_controls = np.zeros(16)  # all of a HIL_ACTUATOR_CONTROLS' controls, as read
         self._zero_speeds = np.zeros(world.vehicle.rotor_count)
         self._gravity = float(world.sim.params.vehicle[0, P.GRAVITY])
         self._controls_time_us = -1  # time_usec of the last controls taken
@@ -191,8 +192,7 @@ class VehicleServer:
         while True:
             data = peer.recv(max(0.0, end - time.monotonic()) if timeout > 0 else 0.0)
             if data:
-                for msg in decoder.feed_fast(data, wire.UNPACKERS):
-                    self._handle(msg)
+                self._feed(data, decoder)
             if time.monotonic() >= end:
                 return
 
@@ -208,8 +208,7 @@ class VehicleServer:
         while not stop.is_set():
             data = peer.recv(wait)
             if data:
-                for msg in decoder.feed_fast(data, wire.UNPACKERS):  # every message is handled, none dropped
-                    self._handle(msg)
+                self._feed(data, decoder)
                 if self._controls_time_us >= t:
                     if self.waiting_since is not None:
                         log.warning(
@@ -251,6 +250,35 @@ class VehicleServer:
         self._step_and_send(peer)
 
     # --- messages -------------------------------------------------------------------------
+    def _feed(self, data: bytes, decoder: Decoder) -> None:
+        """Handle every message of one read, none dropped. The usual read, one whole
+        HIL_ACTUATOR_CONTROLS frame, takes one compiled call (`wire.take_hil_actuator_controls`)
+        with the same effects as the splitter and `_handle`; anything else goes through both."""
+        if decoder.verify is None and not decoder.buffered:
+            status, time_usec, mode = wire.take_hil_actuator_controls(
+                data, self._frame_controls, self._controls, self.world.time_us
+            )
+            if status != wire.NOT_ONE_FRAME:
+                decoder.received += 1
+                self.stats.received["HIL_ACTUATOR_CONTROLS"] += 1
+                self.last_received.update("HIL_ACTUATOR_CONTROLS", time_usec, time.monotonic())
+                if status == wire.TAKEN:
+                    self._take(time_usec, mode)
+                elif status == wire.FUTURE:
+                    self.rejections.reject("HIL_ACTUATOR_CONTROLS from the future", f"t={time_usec} µs")
+                else:
+                    controls = list(self._frame_controls[: len(self._controls)])
+                    self.rejections.reject("non-finite HIL_ACTUATOR_CONTROLS", f"{controls}; holding the last")
+                return
+        for msg in decoder.feed_fast(data, wire.UNPACKERS):
+            self._handle(msg)
+
+    def _take(self, time_usec: int, mode: int) -> None:
+        """Controls for `time_usec` are in `_controls`: the peer is in lockstep, armed as it says."""
+        self._controls_time_us = int(time_usec)
+        self._armed = bool(mode & ARMED)
+        self.lockstep = True
+
     def _handle(self, msg: mavlink.MAVLink_message) -> bool:
         """Apply one message from the peer; True when it was a (valid) HIL_ACTUATOR_CONTROLS."""
         name = msg.get_type()
@@ -265,9 +293,7 @@ class VehicleServer:
                 self.rejections.reject("non-finite HIL_ACTUATOR_CONTROLS", f"{list(controls)}; holding the last")
                 return False
             self._controls[:] = controls
-            self._controls_time_us = int(msg.time_usec)
-            self._armed = bool(msg.mode & ARMED)
-            self.lockstep = True
+            self._take(msg.time_usec, msg.mode)
             return True
         if name == "COMMAND_LONG" and int(msg.command) == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             if not (math.isfinite(msg.param1) and math.isfinite(msg.param2)):  # int(NaN) would end the session
@@ -320,14 +346,19 @@ class VehicleServer:
         for msg in (hil.distance_sensor(t), hil.hil_optical_flow()):
             if msg is not None:
                 frames.append(self._send(peer, msg, t))
+        truth = None
         if self._truth_interval is not None and t >= self._next_truth_us:
             self._next_truth_us += self._truth_interval  # on average exactly the asked rate
             if self._next_truth_us <= t:
                 self._next_truth_us = t + self._truth_interval
-            frames.append(hil.hil_state_quaternion(link, world.last_truth, self._gravity))
-            self._sent("HIL_STATE_QUATERNION", t)
-        sensor = hil.hil_sensor(link, t)
-        if sensor is not None:  # last: PX4 advances its clock on it, so the rest is already there
-            frames.append(sensor)
-            self._sent("HIL_SENSOR", t)
+            truth = world.last_truth
+        sensor = hil.sensor_pending
+        if truth is not None or sensor:  # HIL_SENSOR last: PX4 advances its clock on it, the rest is there
+            frames.append(hil.truth_and_sensor(link, t, truth, self._gravity))  # both in one compiled call
+            sent = self.stats.sent
+            if truth is not None:
+                sent["HIL_STATE_QUATERNION"] += 1
+            if sensor:
+                sent["HIL_SENSOR"] += 1
+            self.last_sent.update("HIL_SENSOR" if sensor else "HIL_STATE_QUATERNION", t, time.monotonic())
         peer.send(b"".join(frames))

@@ -257,9 +257,11 @@ def _put_array(out: Any, base: int, table: Any, s: int, values: Any, n: int) -> 
 
 
 @njit
-def _hil_sensor(out: Any, table: Any, seq: int, system: int, component: int, signed: bool,
+def hil_sensor_kernel(out: Any, table: Any, seq: int, system: int, component: int, signed: bool,
                 time_usec: int, accel: Any, gyro: Any, mag: Any, abs_pressure: float, diff_pressure: float,
                 pressure_alt: float, temperature: float, fields_updated: int, id_: int) -> int:  # fmt: skip
+    """HIL_SENSOR into out[0:], as `HilSensorFrame.pack`; public so that a kernel packing several
+    frames in one call (`sitl.link.hil`) uses this one definition. The frame's length, or −code."""
     b = HEADER_V2
     e = _put(out, b, table, 0, time_usec)
     e = _first(e, _put_array(out, b, table, 1, accel, 3))
@@ -298,10 +300,12 @@ def _hil_gps(out: Any, table: Any, seq: int, system: int, component: int, signed
 
 
 @njit
-def _hil_state_quaternion(out: Any, table: Any, seq: int, system: int, component: int, signed: bool,
+def hil_state_quaternion_kernel(out: Any, table: Any, seq: int, system: int, component: int, signed: bool,
                           time_usec: int, attitude_quaternion: Any, rollspeed: float, pitchspeed: float,
                           yawspeed: float, lat: int, lon: int, alt: int, vx: int, vy: int, vz: int, ind_airspeed: int,
                           true_airspeed: int, xacc: int, yacc: int, zacc: int) -> int:  # fmt: skip
+    """HIL_STATE_QUATERNION into out[0:], as `HilStateQuaternionFrame.pack` (public as
+    `hil_sensor_kernel` is). The frame's length, or −code."""
     b = HEADER_V2
     e = _put(out, b, table, 0, time_usec)
     e = _first(e, _put_array(out, b, table, 1, attitude_quaternion, 4))
@@ -475,7 +479,7 @@ class HilSensorFrame(FramePacker):
 
     def __init__(self, message_class: type = mavlink.MAVLink_hil_sensor_message) -> None:
         super().__init__(message_class)
-        self._warm(_hil_sensor, 0, _ZERO3, _ZERO3, _ZERO3, 0.0, 0.0, 0.0, 0.0, 0, 0)
+        self._warm(hil_sensor_kernel, 0, _ZERO3, _ZERO3, _ZERO3, 0.0, 0.0, 0.0, 0.0, 0, 0)
 
     def pack(self, link: mavlink.MAVLink, time_usec: int, accel: Array, gyro: Array, mag: Array,
              abs_pressure: float, diff_pressure: float, pressure_alt: float, temperature: float,
@@ -483,7 +487,7 @@ class HilSensorFrame(FramePacker):
         """accel, gyro, mag: 1-D float64 arrays of 3 (m/s², rad/s, gauss)."""
         seq = link.seq
         signed = link.signing.sign_outgoing
-        n = _hil_sensor(self._buf, self._table, seq, link.srcSystem, link.srcComponent, signed,
+        n = hil_sensor_kernel(self._buf, self._table, seq, link.srcSystem, link.srcComponent, signed,
                         time_usec, accel, gyro, mag, abs_pressure, diff_pressure, pressure_alt, temperature,
                         fields_updated, id)  # fmt: skip
         if n < 0 or signed:
@@ -518,7 +522,7 @@ class HilStateQuaternionFrame(FramePacker):
 
     def __init__(self, message_class: type = mavlink.MAVLink_hil_state_quaternion_message) -> None:
         super().__init__(message_class)
-        self._warm(_hil_state_quaternion, 0, _ZERO4, 0.0, 0.0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+        self._warm(hil_state_quaternion_kernel, 0, _ZERO4, 0.0, 0.0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def pack(self, link: mavlink.MAVLink, time_usec: int, attitude_quaternion: Array, rollspeed: float,
              pitchspeed: float, yawspeed: float, lat: int, lon: int, alt: int, vx: int, vy: int, vz: int,
@@ -526,7 +530,7 @@ class HilStateQuaternionFrame(FramePacker):
         """attitude_quaternion: a 1-D float64 array of 4 (w, x, y, z)."""
         seq = link.seq
         signed = link.signing.sign_outgoing
-        n = _hil_state_quaternion(self._buf, self._table, seq, link.srcSystem, link.srcComponent,
+        n = hil_state_quaternion_kernel(self._buf, self._table, seq, link.srcSystem, link.srcComponent,
                                   signed, time_usec, attitude_quaternion, rollspeed, pitchspeed,
                                   yawspeed, lat, lon, alt, vx, vy, vz, ind_airspeed, true_airspeed, xacc, yacc,
                                   zacc)  # fmt: skip
@@ -698,6 +702,43 @@ def _hil_actuator_controls(frame: Any, table: Any, controls: Any) -> tuple[int, 
     return OK, time_usec, mode, flags
 
 
+# what `take_hil_actuator_controls` says of one read
+TAKEN, FUTURE, NON_FINITE, NOT_ONE_FRAME = 0, 1, 2, 3
+
+
+@njit
+def _take_hil_actuator_controls(data: Any, table: Any, controls: Any, held: Any, now_us: int) -> tuple[int, Any, int]:
+    n = len(data)
+    if n < HEADER_V2 + CRC_LEN or data[0] != MAGIC_V2 or data[2] != 0:
+        return NOT_ONE_FRAME, np.uint64(0), 0
+    mlen = np.int64(data[1])
+    if not 0 < mlen <= table[0, 2] or n != HEADER_V2 + mlen + CRC_LEN:
+        return NOT_ONE_FRAME, np.uint64(0), 0
+    status, time_usec, mode, _ = _hil_actuator_controls(data, table, controls)
+    if status != OK:
+        return NOT_ONE_FRAME, np.uint64(0), 0
+    if time_usec >> np.uint64(63) or np.int64(time_usec) > now_us:
+        return FUTURE, time_usec, mode
+    for j in range(held.shape[0]):
+        if not np.isfinite(controls[j]):
+            return NON_FINITE, time_usec, mode
+    for j in range(held.shape[0]):
+        held[j] = controls[j]
+    return TAKEN, time_usec, mode
+
+
+def take_hil_actuator_controls(data: bytes, controls: Array, held: Array, now_us: int) -> tuple[int, int, int]:
+    """The lockstep loop's usual read in one call: when `data` is exactly one whole unsigned
+    MAVLink 2 HIL_ACTUATOR_CONTROLS frame whose CRC holds — what the hardened splitter
+    (`sitl.link.mavlink.Decoder`), starting empty and with no verifier, would frame and pass as
+    that one message — its 16 controls go to `controls` and, unless its `time_usec` is after
+    `now_us` (FUTURE) or one of the first len(held) controls is not finite (NON_FINITE), to `held`
+    too (TAKEN). Returns (status, time_usec, mode); NOT_ONE_FRAME (nothing written to `held`) for
+    any other bytes, which the caller gives to the splitter, so every refusal is still counted there."""
+    status, time_usec, mode = _take_hil_actuator_controls(data, _HAC.table, controls, held, now_us)
+    return status, int(time_usec), mode
+
+
 class FrameError(ValueError):
     """A frame the fast unpacker refuses; the text says "CRC" for a bad CRC, as pymavlink's does."""
 
@@ -756,6 +797,7 @@ def warm_up() -> None:
     frame = mavlink.MAVLink_hil_actuator_controls_message(0, [0.0] * 16, 0, 0).pack(mavlink.MAVLink(None))
     unpack_hil_actuator_controls(bytearray(frame))
     unpack_hil_actuator_controls(bytes(frame))
+    take_hil_actuator_controls(bytes(frame), np.zeros(_HAC_CONTROLS), np.zeros(4), 0)
     FramePacker(mavlink.MAVLink_attitude_message).pack_fields(mavlink.MAVLink(None), 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
@@ -774,7 +816,10 @@ __all__ = [
     "HilStateQuaternionFrame",
     "Layout",
     "LocalPositionNedFrame",
+    "hil_sensor_kernel",
+    "hil_state_quaternion_kernel",
     "layout",
+    "take_hil_actuator_controls",
     "unpack_hil_actuator_controls",
     "warm_up",
     "x25crc",
