@@ -57,7 +57,6 @@ class HilEncoder:
         self._gps_frame = wire.HilGpsFrame()
         self._truth_frame = wire.HilStateQuaternionFrame()
         self._pair_buf = np.zeros(2 * 280, dtype=np.uint8)  # two MAVLink 2 frames at most
-        self._pack_pair(mavlink.MAVLink(None), 0, 0)  # compile or load the kernel now, not in a running clock
         self._truth_floats = np.zeros(3)  # rollspeed, pitchspeed, yawspeed
         self._truth_ints = np.zeros(11, dtype=np.int64)  # lat … zacc, in HIL_STATE_QUATERNION's order
 
@@ -142,51 +141,41 @@ class HilEncoder:
             link, truth.time_us, truth.attitude[i], p, q, r, lat, lon, alt, vx, vy, vz, ias, tas, ax, ay, az
         )
 
-    def truth_and_sensor(self, link: mavlink.MAVLink, time_us: int, truth: Truth | None, gravity: float) -> bytes:
-        """HIL_STATE_QUATERNION of `truth` (None: not due) then HIL_SENSOR as `hil_sensor` makes it,
-        in one kernel call: the lockstep loop's every step. The same bytes, sequence numbers and
-        clearing as `hil_state_quaternion` followed by `hil_sensor`, which it falls back to when the
-        link signs or a value is refused (so a refusal raises exactly as theirs do)."""
+    def truth_and_sensor(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool) -> bytes:
+        """HIL_STATE_QUATERNION of `truth` (when due) then HIL_SENSOR at `truth.time_us` as
+        `hil_sensor` makes it, in one kernel call: the lockstep loop's every step. The same bytes,
+        sequence numbers and clearing as `hil_state_quaternion` followed by `hil_sensor`, which it
+        falls back to when the link signs or a value is refused (a refusal raises as theirs do).
+        The truth is passed even when not due: one compiled specialisation for the world's arrays."""
         fields = self._fields
-        if link.signing.sign_outgoing or (fields == 0 and truth is None):
-            return self._one_by_one(link, time_us, truth, gravity)
+        if link.signing.sign_outgoing or not (fields or truth_due):
+            return self._one_by_one(link, truth, gravity, truth_due)
         seq = link.seq
-        n = self._pack_pair(link, time_us, fields, truth, gravity)
+        n = self._pack_pair(link, truth, gravity, truth_due, fields)
         if n < 0:
-            return self._one_by_one(link, time_us, truth, gravity)
+            return self._one_by_one(link, truth, gravity, truth_due)
         self._fields = 0
-        link.seq = (seq + (truth is not None) + (fields != 0)) & 0xFF
+        link.seq = (seq + truth_due + (fields != 0)) & 0xFF
         return self._pair_buf[:n].tobytes()
 
-    def _pack_pair(self, link: mavlink.MAVLink, time_us: int, fields: int, truth: Truth | None = None,
-                   gravity: float = 0.0) -> int:  # fmt: skip
+    def warm(self, truth: Truth) -> None:
+        """Compile (or load) `truth_and_sensor`'s kernel for this truth's arrays now, before a clock
+        runs; nothing is packed or cleared."""
+        self._pack_pair(mavlink.MAVLink(None), truth, 0.0, False, 0)
+
+    def _pack_pair(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool, fields: int) -> int:
         pressure, altitude, temperature = self._baro
-        if truth is None:
-            return _truth_and_sensor(
-                self._pair_buf, self._truth_frame.layout.table, self._sensor_frame.layout.table, link.seq,
-                link.srcSystem, link.srcComponent, False, self.i, _NO_ROWS, _NO_ROWS, _NO_ROWS, _NO_ROWS, _NO_ROWS,
-                _NO_WIND, _ZERO3, _EYE3, 0.0, time_us, fields, self._accel, self._gyro, self._mag, pressure,
-                self._diff, altitude, temperature,
-            )  # fmt: skip
         home = truth.home
         return _truth_and_sensor(
             self._pair_buf, self._truth_frame.layout.table, self._sensor_frame.layout.table, link.seq,
-            link.srcSystem, link.srcComponent, True, self.i, truth.attitude, truth.body_rate, truth.position,
-            truth.velocity, truth.specific_force, truth.wind, home.ecef, home.ned_from_ecef, gravity, time_us, fields,
-            self._accel, self._gyro, self._mag, pressure, self._diff, altitude, temperature,
+            link.srcSystem, link.srcComponent, truth_due, self.i, truth.attitude, truth.body_rate, truth.position,
+            truth.velocity, truth.specific_force, truth.wind, home.ecef, home.ned_from_ecef, gravity, truth.time_us,
+            fields, self._accel, self._gyro, self._mag, pressure, self._diff, altitude, temperature,
         )  # fmt: skip
 
-    def _one_by_one(self, link: mavlink.MAVLink, time_us: int, truth: Truth | None, gravity: float) -> bytes:
-        truth_frame = b"" if truth is None else self.hil_state_quaternion(link, truth, gravity)
-        return truth_frame + (self.hil_sensor(link, time_us) or b"")
-
-
-# stand-ins for the truth arrays when HIL_STATE_QUATERNION is not due (strided, as the state's
-# views are: the same compiled specialisation serves both)
-_NO_ROWS = np.zeros((1, 8))[:, :4]
-_NO_WIND = np.zeros((1, 3))
-_ZERO3 = np.zeros(3)
-_EYE3 = np.eye(3)
+    def _one_by_one(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool) -> bytes:
+        truth_frame = self.hil_state_quaternion(link, truth, gravity) if truth_due else b""
+        return truth_frame + (self.hil_sensor(link, truth.time_us) or b"")
 
 
 @njit

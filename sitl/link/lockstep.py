@@ -132,6 +132,7 @@ class VehicleServer:
             log.info("%s: peer %s connected", self.label, peer.label)
         decoder = Decoder(rejections=self.rejections)
         self.hil = HilEncoder(0)
+        self.hil.warm(self.world.truth())
         self._next_truth_us = self._next_heartbeat_us = self.world.time_us
         self.lockstep = False
         self.waiting_since = None  # a stall of the previous session is not this one's to resume
@@ -346,17 +347,18 @@ class VehicleServer:
         for msg in (hil.distance_sensor(t), hil.hil_optical_flow()):
             if msg is not None:
                 frames.append(self._send(peer, msg, t))
-        truth = None
-        if self._truth_interval is not None and t >= self._next_truth_us:
-            self._next_truth_us += self._truth_interval  # on average exactly the asked rate
+        truth_due = False
+        interval = self._truth_interval
+        if interval is not None and t >= self._next_truth_us:
+            truth_due = True
+            self._next_truth_us += interval  # on average exactly the asked rate
             if self._next_truth_us <= t:
-                self._next_truth_us = t + self._truth_interval
-            truth = world.last_truth
+                self._next_truth_us = t + interval
         sensor = hil.sensor_pending
-        if truth is not None or sensor:  # HIL_SENSOR last: PX4 advances its clock on it, the rest is there
-            frames.append(hil.truth_and_sensor(link, t, truth, self._gravity))  # both in one compiled call
+        if truth_due or sensor:  # HIL_SENSOR last: PX4 advances its clock on it, the rest is there
+            frames.append(hil.truth_and_sensor(link, world.last_truth, self._gravity, truth_due))  # one compiled call
             sent = self.stats.sent
-            if truth is not None:
+            if truth_due:
                 sent["HIL_STATE_QUATERNION"] += 1
             if sensor:
                 sent["HIL_SENSOR"] += 1

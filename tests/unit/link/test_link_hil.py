@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.env.geodesy import ned_to_geodetic
 from sitl.link.hil import G_TO_MILLI_G, HilEncoder
 from sitl.link.mavlink import Encoder
+from sitl.link.signing import key_from_passphrase, sign_outgoing
 from sitl.model.rigid_body import rotate_body_to_ned
 from sitl.sensors import gps as gps_module
 from sitl.world import World
@@ -86,3 +87,37 @@ def test_hil_frames_equal_pymavlink_over_a_flight(seed: int) -> None:
             assert frame == reference.pack(msg)
             sensors += 1
     assert sensors == 1000 and truths == 334 and gps_frames == 40
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_truth_and_sensor_is_the_two_frames_one_by_one(signed: bool) -> None:
+    """The lockstep step's one-call pair equals HIL_STATE_QUATERNION then HIL_SENSOR packed one by
+    one on a twin link (same bytes, same sequence across the 255 → 0 wrap, signed or not), with
+    truth due or not, with and without a HIL_SENSOR pending, over a tumbling, windy flight."""
+    world = World("iris", seed=7)
+    rng = np.random.default_rng(7)
+    world.reset(position=[3.0, -2.0, -40.0], velocity=rng.normal(0, 3, 3).tolist(), rotor_speed=[500.0] * 4)
+    fast, twin = Encoder(1, 51).mav, Encoder(1, 51).mav
+    if signed:
+        for link in (fast, twin):
+            sign_outgoing(link, key_from_passphrase("px4"), 3)
+        twin.signing.timestamp = fast.signing.timestamp
+    hil, reference = HilEncoder(0), HilEncoder(0)
+    hil.warm(world.last_truth)
+    kinds = set()
+    for step in range(600):
+        world.step(actuators=rng.uniform(0.3, 0.9, 4))
+        for encoder in (hil, reference):
+            encoder.absorb(world.readings)
+        if step % 4 == 1:
+            hil.hil_sensor(fast, world.time_us)  # nothing pending at the pair's turn: truth alone, or nothing
+            reference.hil_sensor(twin, world.time_us)
+        truth_due = step % 3 == 0
+        pending = hil.sensor_pending
+        kinds.add((truth_due, pending))
+        frames = hil.truth_and_sensor(fast, world.last_truth, 9.80665, truth_due)
+        expected = reference.hil_state_quaternion(twin, world.last_truth, 9.80665) if truth_due else b""
+        expected += reference.hil_sensor(twin, world.time_us) or b""
+        assert frames == expected
+        assert fast.seq == twin.seq and not hil.sensor_pending
+    assert kinds == {(True, True), (True, False), (False, True), (False, False)}

@@ -397,3 +397,57 @@ def test_feed_fast_refuses_and_keeps_exactly_what_feed_does(seed: int, accept_v1
             assert same_controls(f, s)
         else:
             assert f.get_msgbuf() == s.get_msgbuf()
+
+
+def with_incompat_flags(frame: bytes, flags: int) -> bytes:
+    """A MAVLink 2 frame with other incompat flags and its CRC made right again (a well-formed
+    frame the splitter must still drop: it implements no flag but "signed")."""
+    body = bytearray(frame[:-2])
+    body[2] = flags
+    crc = M.x25crc(bytes(body[1:]))
+    crc.accumulate(bytes([M.MAVLink_hil_actuator_controls_message.crc_extra]))
+    return bytes(body) + struct.pack("<H", crc.crc)
+
+
+def test_take_hil_actuator_controls_takes_exactly_the_one_frame_reads_the_splitter_passes() -> None:
+    """`take_hil_actuator_controls` against the splitter: it takes a read (TAKEN, FUTURE or
+    NON_FINITE, with pymavlink's values) exactly when a fresh Decoder frames it as one unsigned
+    MAVLink 2 HIL_ACTUATOR_CONTROLS with nothing refused or left over; any other read (signed,
+    MAVLink 1, corrupted, cut off, two frames, garbage, other messages) is NOT_ONE_FRAME and
+    leaves the held controls as they were, for the splitter to count."""
+    rng = np.random.default_rng(13)
+    parser = M.MAVLink(None)
+    statuses: dict[int, int] = {}
+    for k in range(3000):
+        piece = stream_piece(rng, k)
+        if rng.random() < 0.1:
+            piece += stream_piece(rng, k + 1)  # two pieces in one read
+        elif rng.random() < 0.05:
+            piece = with_incompat_flags(controls_frame(rng, "v2"), int(rng.integers(2, 256)))
+        now_us = int(rng.integers(0, 2**40)) if rng.random() < 0.5 else 2**62
+        decoder = Decoder()
+        msgs = decoder.feed(piece)
+        one = (
+            len(msgs) == 1 and msgs[0].get_type() == "HIL_ACTUATOR_CONTROLS" and not decoder.rejected
+            and not decoder.buffered and piece[0] == 0xFD and piece[2] == 0
+        )  # fmt: skip
+        controls, held = np.full(16, -1.0), np.full(4, -2.0)
+        status, time_usec, mode = wire.take_hil_actuator_controls(piece, controls, held, now_us)
+        statuses[status] = statuses.get(status, 0) + 1
+        if not one:
+            assert status == wire.NOT_ONE_FRAME, piece.hex()
+            assert held.tolist() == [-2.0] * 4
+            continue
+        msg = parser.decode(bytearray(piece))
+        assert (time_usec, mode) == (msg.time_usec, msg.mode)
+        assert [bits(c) for c in controls.tolist()] == [bits(c) for c in msg.controls]
+        if msg.time_usec > now_us:
+            assert status == wire.FUTURE
+        elif not all(np.isfinite(msg.controls[:4])):
+            assert status == wire.NON_FINITE
+        else:
+            assert status == wire.TAKEN
+            assert [bits(c) for c in held.tolist()] == [bits(c) for c in msg.controls[:4]]
+            continue
+        assert held.tolist() == [-2.0] * 4
+    assert min(statuses.get(s, 0) for s in (wire.TAKEN, wire.FUTURE, wire.NON_FINITE, wire.NOT_ONE_FRAME)) >= 20
