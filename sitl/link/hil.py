@@ -66,6 +66,11 @@ class HilEncoder:
         return self._fields != 0
 
     @property
+    def others_pending(self) -> bool:
+        """Whether a rangefinder or optical-flow sample waits (off by default: not on the fast path)."""
+        return self._range is not None or self._flow is not None
+
+    @property
     def imu_pending(self) -> bool:
         """Whether an IMU sample waits to be sent (the lockstep cadence: one HIL_SENSOR per IMU sample)."""
         return bool(self._fields & ACCEL)

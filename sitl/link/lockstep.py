@@ -104,7 +104,10 @@ class VehicleServer:
         self._next_heartbeat_us = 0
         self._controls = np.zeros(world.vehicle.channel_count)
         self._frame_controls = np.zeros(16)  # all of a HIL_ACTUATOR_CONTROLS' controls, as read
-        self._zero_speeds = np.zeros(world.vehicle.rotor_count)
+        # one vehicle: (1, C), the core's own layout, nothing to reshape per step; else (C,) for all
+        one = world.count == 1
+        self._controls_row = self._controls[None, :] if one else self._controls
+        self._zero_speeds = np.zeros((1, world.vehicle.rotor_count) if one else world.vehicle.rotor_count)
         self._gravity = float(world.sim.params.vehicle[0, P.GRAVITY])
         self._controls_time_us = -1  # time_usec of the last controls taken
         self._armed = False
@@ -322,7 +325,7 @@ class VehicleServer:
         hil = self.hil
         for _ in range(1000):
             if self._armed:
-                world.step(actuators=self._controls)
+                world.step(actuators=self._controls_row)
             else:
                 world.step(rotor_speeds=self._zero_speeds)  # disarmed: motors spin down
             self.stats.steps += 1
@@ -344,9 +347,10 @@ class VehicleServer:
         if gps is not None:
             frames.append(gps)
             self._sent("HIL_GPS", t)
-        for msg in (hil.distance_sensor(t), hil.hil_optical_flow()):
-            if msg is not None:
-                frames.append(self._send(peer, msg, t))
+        if hil.others_pending:
+            for msg in (hil.distance_sensor(t), hil.hil_optical_flow()):
+                if msg is not None:
+                    frames.append(self._send(peer, msg, t))
         truth_due = False
         interval = self._truth_interval
         if interval is not None and t >= self._next_truth_us:

@@ -53,8 +53,13 @@ def run_batch(
     outputs: np.ndarray,
 ) -> None:
     """Advance all N vehicles by dt in place (see `integrators.step_batch` for the shapes)."""
+    n = state.shape[0]
+    if n < PARALLEL_THRESHOLD or _CPUS == 1:  # `over_rows`' one-call case, without its argument tuple
+        step_batch(state, landed, commands, kind, wind, density, params.vehicle, params.rotors, dt, substeps, method,
+                   work, outputs, 0, n)  # fmt: skip
+        return
     over_rows(
-        step_batch, state.shape[0],
+        step_batch, n,
         state, landed, commands, kind, wind, density, params.vehicle, params.rotors, dt, substeps, method, work,
         outputs,
     )  # fmt: skip
