@@ -8,7 +8,8 @@ emulator's own cost per step. Prints a markdown table (not a test).
   HIL_SENSOR + HIL_STATE_QUATERNION, the other side parses them (pymavlink `parse_buffer`) and
   answers HIL_ACTUATOR_CONTROLS, which the first parses. This is the most the design can do.
 - harness: the same client process against `sitl run --harness … --speed max`.
-- own cost: physics + environment + sensors + encode + decode per step, in process, no sockets.
+- own cost: physics + environment + sensors + encode + decode per step, in process, no sockets
+  (CPU time of the serving thread, against a bare `Simulation.step`'s, measured right after).
 
 Nothing waits for a server by sleeping: the ceiling server says when it listens, `sitl run` is
 awaited by its "serves a harness on" line, the UDP client repeats its hello until the first
@@ -365,7 +366,7 @@ class InstantPeer:
 def own_cost(steps: int) -> tuple[float, float]:
     """(µs per lockstep step of `VehicleServer.serve` against an instant in-process peer: physics,
     environment, sensors, encode, decode, the contract's bookkeeping; µs per bare `Simulation.step`
-    measured in the same process right after)."""
+    measured in the same process right after; both CPU time of this thread)."""
     from sitl.link.lockstep import LockstepConfig, VehicleServer
     from sitl.simulation import Simulation
     from sitl.warmup import warm_up
@@ -381,18 +382,18 @@ def own_cost(steps: int) -> tuple[float, float]:
     server.serve(peer, stop)  # warm: first session, boot handshake
     stop.clear()
     peer = InstantPeer(world, steps, stop)
-    start = time.perf_counter()
+    start = time.thread_time()  # CPU time: a machine shared with other jobs inflates wall time, not this
     server.serve(peer, stop)
-    lockstep = (time.perf_counter() - start) / steps
+    lockstep = (time.thread_time() - start) / steps
     sim = Simulation(world.vehicle)
     sim.reset(position=[0, 0, -20], rotor_speed=world.vehicle.hover_speeds())
     hover = world.vehicle.hover_commands()
     for _ in range(200):
         sim.step(hover)
-    start = time.perf_counter()
+    start = time.thread_time()
     for _ in range(steps):
         sim.step(hover)
-    return lockstep * 1e6, (time.perf_counter() - start) / steps * 1e6
+    return lockstep * 1e6, (time.thread_time() - start) / steps * 1e6
 
 
 def main() -> int:

@@ -8,10 +8,15 @@ frames under load); `recv` waits at most `timeout` seconds and returns b"" on ti
 from __future__ import annotations
 
 import contextlib
+import math
+import select
 import socket
+import time
 from typing import Protocol
 
 from sitl.address import LOCALHOST, host_port
+
+SEND_TIMEOUT_S = 5.0  # a frame not taken by then: the peer is gone (or hung)
 
 
 class PeerGoneError(ConnectionError):
@@ -29,29 +34,52 @@ class Peer(Protocol):
 
 
 class TcpPeer:
-    """An accepted (or connected) TCP stream."""
+    """An accepted (or connected) TCP stream.
+
+    The socket stays non-blocking and every wait is a `poll` with its own timeout: a socket
+    timeout would cost an ioctl per change (send's 5 s, recv's own) and a poll before every send.
+    Per lockstep step that is one send, one poll and one recv."""
 
     def __init__(self, sock: socket.socket, label: str) -> None:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.setblocking(False)
         self.sock = sock
         self.label = label
-        self._timeout: float | None = -1.0
+        self._readable = select.poll()
+        self._readable.register(sock, select.POLLIN)
 
     def send(self, data: bytes) -> None:
         try:
-            self.sock.settimeout(5.0)
-            self._timeout = 5.0
-            self.sock.sendall(data)
-        except (OSError, TimeoutError) as e:
+            sent = self.sock.send(data)
+        except BlockingIOError:
+            sent = 0
+        except OSError as e:
             raise PeerGoneError(f"{self.label}: send failed ({e})") from None
+        if sent < len(data):
+            self._send_rest(memoryview(data)[sent:])
+
+    def _send_rest(self, rest: memoryview) -> None:
+        """The rest of a frame the socket's buffer did not take at once, within SEND_TIMEOUT_S."""
+        deadline = time.monotonic() + SEND_TIMEOUT_S
+        writable = select.poll()
+        writable.register(self.sock, select.POLLOUT)
+        while rest:
+            left = deadline - time.monotonic()
+            if left <= 0 or not writable.poll(math.ceil(left * 1000)):
+                raise PeerGoneError(f"{self.label}: send failed (timed out)")
+            try:
+                rest = rest[self.sock.send(rest) :]
+            except BlockingIOError:
+                continue
+            except OSError as e:
+                raise PeerGoneError(f"{self.label}: send failed ({e})") from None
 
     def recv(self, timeout: float) -> bytes:
-        if timeout != self._timeout:
-            self.sock.settimeout(timeout)
-            self._timeout = timeout
+        if not self._readable.poll(math.ceil(max(0.0, timeout) * 1000)):
+            return b""
         try:
             data = self.sock.recv(65536)
-        except (TimeoutError, BlockingIOError):
+        except BlockingIOError:
             return b""
         except OSError as e:
             raise PeerGoneError(f"{self.label}: receive failed ({e})") from None
