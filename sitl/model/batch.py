@@ -6,6 +6,7 @@ is independent of how the batch is split, so threading never changes a single bi
 
 from __future__ import annotations
 
+import functools
 import itertools
 import os
 from collections.abc import Callable
@@ -67,12 +68,24 @@ def run_batch(
 
 def over_rows(kernel: Callable[..., Any], n: int, *args: Any) -> None:
     """`kernel(*args, start, stop)` over the rows 0…n−1: one call below PARALLEL_THRESHOLD rows,
-    else one slice per CPU thread (the kernels release the GIL). Every row's result is its own,
+    else one slice per CPU thread (the kernels release the GIL), the calling thread taking the
+    last slice itself rather than waiting idle for the pool. Every row's result is its own,
     however the rows are split: the core's step and the sensors' kernels share this."""
     if n < PARALLEL_THRESHOLD or _CPUS == 1:
         kernel(*args, 0, n)
         return
-    bounds = np.linspace(0, n, _CPUS + 1).astype(int)
-    futures = [_executor().submit(kernel, *args, int(a), int(b)) for a, b in itertools.pairwise(bounds)]
-    for f in futures:
-        f.result()
+    bounds = _slices(n)
+    pool = _executor()
+    futures = [pool.submit(kernel, *args, a, b) for a, b in bounds[:-1]]
+    try:
+        kernel(*args, *bounds[-1])
+    finally:
+        for f in futures:
+            f.result()
+
+
+@functools.cache
+def _slices(n: int) -> tuple[tuple[int, int], ...]:
+    """(start, stop) of each CPU thread's rows out of n: as even as whole rows allow."""
+    edges = np.linspace(0, n, _CPUS + 1).astype(int).tolist()
+    return tuple(itertools.pairwise(edges))
