@@ -709,7 +709,7 @@ TAKEN, FUTURE, NON_FINITE, NOT_ONE_FRAME = 0, 1, 2, 3
 @njit
 def _take_hil_actuator_controls(data: Any, table: Any, controls: Any, held: Any, now_us: int) -> tuple[int, Any, int]:
     n = len(data)
-    if n < HEADER_V2 + CRC_LEN or data[0] != MAGIC_V2 or data[2] != 0:
+    if n < HEADER_V2 + CRC_LEN or data[0] != MAGIC_V2 or data[2] != 0 or held.shape[0] > controls.shape[0]:
         return NOT_ONE_FRAME, np.uint64(0), 0
     mlen = np.int64(data[1])
     if not 0 < mlen <= table[0, 2] or n != HEADER_V2 + mlen + CRC_LEN:
@@ -734,7 +734,8 @@ def take_hil_actuator_controls(data: bytes, controls: Array, held: Array, now_us
     that one message — its 16 controls go to `controls` and, unless its `time_usec` is after
     `now_us` (FUTURE) or one of the first len(held) controls is not finite (NON_FINITE), to `held`
     too (TAKEN). Returns (status, time_usec, mode); NOT_ONE_FRAME (nothing written to `held`) for
-    any other bytes, which the caller gives to the splitter, so every refusal is still counted there."""
+    any other bytes, which the caller gives to the splitter, so every refusal is still counted there
+    (and, whatever the bytes, when `held` is longer than the message's 16 controls)."""
     status, time_usec, mode = _take_hil_actuator_controls(data, _HAC.table, controls, held, now_us)
     return status, int(time_usec), mode
 
