@@ -56,8 +56,19 @@ class HilEncoder:
         self._sensor_frame = wire.HilSensorFrame()
         self._gps_frame = wire.HilGpsFrame()
         self._truth_frame = wire.HilStateQuaternionFrame()
+        self._pair_buf = np.zeros(2 * 280, dtype=np.uint8)  # two MAVLink 2 frames at most
         self._truth_floats = np.zeros(3)  # rollspeed, pitchspeed, yawspeed
         self._truth_ints = np.zeros(11, dtype=np.int64)  # lat … zacc, in HIL_STATE_QUATERNION's order
+
+    @property
+    def sensor_pending(self) -> bool:
+        """Whether `hil_sensor` / `truth_and_sensor` would send a HIL_SENSOR now."""
+        return self._fields != 0
+
+    @property
+    def others_pending(self) -> bool:
+        """Whether a rangefinder or optical-flow sample waits (off by default: not on the fast path)."""
+        return self._range is not None or self._flow is not None
 
     @property
     def imu_pending(self) -> bool:
@@ -134,6 +145,73 @@ class HilEncoder:
         return self._truth_frame.pack(
             link, truth.time_us, truth.attitude[i], p, q, r, lat, lon, alt, vx, vy, vz, ias, tas, ax, ay, az
         )
+
+    def truth_and_sensor(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool) -> bytes:
+        """HIL_STATE_QUATERNION of `truth` (when due) then HIL_SENSOR at `truth.time_us` as
+        `hil_sensor` makes it, in one kernel call: the lockstep loop's every step. The same bytes,
+        sequence numbers and clearing as `hil_state_quaternion` followed by `hil_sensor`, which it
+        falls back to when the link signs or a value is refused (a refusal raises as theirs do).
+        The truth is passed even when not due: one compiled specialisation for the world's arrays."""
+        fields = self._fields
+        if link.signing.sign_outgoing or not (fields or truth_due):
+            return self._one_by_one(link, truth, gravity, truth_due)
+        seq = link.seq
+        n = self._pack_pair(link, truth, gravity, truth_due, fields)
+        if n < 0:
+            return self._one_by_one(link, truth, gravity, truth_due)
+        self._fields = 0
+        link.seq = (seq + truth_due + (fields != 0)) & 0xFF
+        return self._pair_buf[:n].tobytes()
+
+    def warm(self, truth: Truth) -> None:
+        """Compile (or load) `truth_and_sensor`'s kernel for this truth's arrays now, before a clock
+        runs; nothing is packed or cleared."""
+        self._pack_pair(mavlink.MAVLink(None), truth, 0.0, False, 0)
+
+    def _pack_pair(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool, fields: int) -> int:
+        pressure, altitude, temperature = self._baro
+        home = truth.home
+        return _truth_and_sensor(
+            self._pair_buf, self._truth_frame.layout.table, self._sensor_frame.layout.table, link.seq,
+            link.srcSystem, link.srcComponent, truth_due, self.i, truth.attitude, truth.body_rate, truth.position,
+            truth.velocity, truth.specific_force, truth.wind, home.ecef, home.ned_from_ecef, gravity, truth.time_us,
+            fields, self._accel, self._gyro, self._mag, pressure, self._diff, altitude, temperature,
+        )  # fmt: skip
+
+    def _one_by_one(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool) -> bytes:
+        truth_frame = self.hil_state_quaternion(link, truth, gravity) if truth_due else b""
+        return truth_frame + (self.hil_sensor(link, truth.time_us) or b"")
+
+
+@njit
+def _truth_and_sensor(out, truth_table, sensor_table, seq, system, component, truth_due, i, attitude, body_rate,
+                      position, velocity, specific_force, wind, home_ecef, ned_from_ecef, gravity, time_us, fields,
+                      accel, gyro, mag, pressure, diff, altitude, temperature):  # fmt: skip
+    """`HilEncoder.truth_and_sensor`'s frames into `out`: HIL_STATE_QUATERNION (when due) with
+    sequence `seq`, then HIL_SENSOR (when `fields`) with the next; their total length, or −1 when
+    either refused a value (nothing is taken as sent then)."""
+    n = 0
+    if truth_due:
+        floats = np.empty(3)
+        ints = np.empty(11, dtype=np.int64)
+        _truth_fields(i, attitude, body_rate, position, velocity, specific_force, wind, home_ecef, ned_from_ecef,
+                      gravity, floats, ints)  # fmt: skip
+        n = wire.hil_state_quaternion_kernel(
+            out, truth_table, seq, system, component, False, time_us, attitude[i], floats[0], floats[1], floats[2],
+            ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[6], ints[7], ints[8], ints[9], ints[10],
+        )  # fmt: skip
+        if n < 0:
+            return -1
+        seq = (seq + 1) & 0xFF
+    if fields != 0:
+        m = wire.hil_sensor_kernel(
+            out[n:], sensor_table, seq, system, component, False, time_us, accel, gyro, mag, pressure, diff,
+            altitude, temperature, fields, 0,
+        )  # fmt: skip
+        if m < 0:
+            return -1
+        n += m
+    return n
 
 
 @njit
