@@ -83,25 +83,30 @@ _SHAPE3, _SHAPE4, _FLOAT = (3,), (4,), np.dtype(np.float64)
 
 
 @njit
+def load_row(
+    est: np.ndarray, position: np.ndarray, velocity: np.ndarray, attitude: np.ndarray, rate: np.ndarray
+) -> bool:
+    """One estimate into a cascade estimate row (columns `cascade.E_*`); whether it is all finite."""
+    for k in range(3):
+        est[k] = position[k]
+        est[3 + k] = velocity[k]
+        est[10 + k] = rate[k]
+    for k in range(4):
+        est[6 + k] = attitude[k]
+    for k in range(est.shape[0]):  # noqa: SIM110 (compiled: no generator expressions)
+        if not math.isfinite(est[k]):
+            return False
+    return True
+
+
+@njit
 def load_estimates(
     est: np.ndarray, position: np.ndarray, velocity: np.ndarray, attitude: np.ndarray, rate: np.ndarray,
     finite: np.ndarray,
 ) -> None:  # fmt: skip
-    """The estimate into the cascade's estimate rows (columns `cascade.E_*`) and whether each row
-    is all finite."""
+    """`load_row` for every row ((N, 3) and (N, 4) inputs)."""
     for i in range(est.shape[0]):
-        for k in range(3):
-            est[i, k] = position[i, k]
-            est[i, 3 + k] = velocity[i, k]
-            est[i, 10 + k] = rate[i, k]
-        for k in range(4):
-            est[i, 6 + k] = attitude[i, k]
-        ok = True
-        for k in range(est.shape[1]):
-            if not math.isfinite(est[i, k]):
-                ok = False
-                break
-        finite[i] = ok
+        finite[i] = load_row(est[i], position[i], velocity[i], attitude[i], rate[i])
 
 
 @njit
@@ -111,19 +116,9 @@ def load_estimate_row(
     position: np.ndarray, velocity: np.ndarray, attitude: np.ndarray, rate: np.ndarray,
     is_valid: bool, is_landed: bool, soc: float, now: int,
 ) -> None:  # fmt: skip
-    """Row 0 of a one-row engine: `load_estimates` and `land_detector.detect_row` from (3,) and
-    (4,) arrays, and this step's `valid`/`landed`/`remaining` (one call, not four copies and two)."""
-    for k in range(3):
-        est[0, k] = position[k]
-        est[0, 3 + k] = velocity[k]
-        est[0, 10 + k] = rate[k]
-    for k in range(4):
-        est[0, 6 + k] = attitude[k]
-    ok = True
-    for k in range(est.shape[1]):
-        if not math.isfinite(est[0, k]):
-            ok = False
-            break
+    """Row 0 of a one-row engine: `load_row` and `land_detector.detect_row` from (3,) and (4,)
+    arrays, and this step's `valid`/`landed`/`remaining` (one call, not four copies and two)."""
+    ok = load_row(est[0], position, velocity, attitude, rate)
     finite[0] = ok
     valid[0] = is_valid
     landed[0] = is_landed
