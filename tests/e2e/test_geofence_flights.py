@@ -10,7 +10,7 @@ import asyncio
 
 import numpy as np
 import pytest
-from mavsdk_session import mavsdk_system, until
+from mavsdk_session import mavsdk_system, take_off, until
 from standalone_helpers import altitude, horizontal_distance, sim_sleep, standalone, truth_ned
 
 from sitl.env.geodesy import ned_to_geodetic
@@ -39,14 +39,8 @@ def _square(home) -> GeofenceData:
 
 
 async def _airborne(system, vehicle) -> tuple[ActionAsync, TelemetryAsync]:
-    telemetry, action = TelemetryAsync(system), ActionAsync(system)
-    await until(telemetry.subscribe_health(), lambda h: h.is_armable, 15, "is_armable")
-    await action.set_takeoff_altitude(TAKEOFF_M)
-    await action.arm()
-    await action.takeoff()
-    await until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > TAKEOFF_M - 0.4, 40, "takeoff")
-    await sim_sleep(vehicle, 3.0)
-    return action, telemetry
+    await take_off(system, vehicle, TAKEOFF_M, 3.0)
+    return ActionAsync(system), TelemetryAsync(system)
 
 
 async def _goto(action: ActionAsync, home, north: float, east: float) -> None:

@@ -17,7 +17,7 @@ from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.offboard import AccelerationNed, Attitude, AttitudeRate, VelocityBodyYawspeed, VelocityNedYaw
 from mavsdk.plugins.telemetry import FlightMode, LandedState
-from mavsdk_session import connect, first, until
+from mavsdk_session import connect, first, take_off, until
 from standalone_helpers import horizontal_distance, sim_sleep, standalone, truth_ned
 
 from sitl.model.quaternion import to_euler, yaw_of
@@ -100,13 +100,7 @@ async def _stream(manual: ManualControlAsync, sticks: tuple[float, float, float,
 
 async def _airborne(vehicle, port, altitude: float = 8.0):
     m, system = await connect(port)
-    telemetry, action = TelemetryAsync(system), ActionAsync(system)
-    await until(telemetry.subscribe_health(), lambda h: h.is_armable, 15, "is_armable")
-    await action.set_takeoff_altitude(altitude)
-    await action.arm()
-    await action.takeoff()
-    await until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > altitude - 0.3, 40, "altitude")
-    await sim_sleep(vehicle, 2.0)
+    await take_off(system, vehicle, altitude)
     return m, system
 
 

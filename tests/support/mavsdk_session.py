@@ -72,3 +72,19 @@ async def wait_truth(vehicle: Standalone, target: np.ndarray, within_m: float, t
             return
         await asyncio.sleep(0.1)
     raise AssertionError(f"truth {truth_ned(vehicle).round(2)} never came within {within_m} m of {target}")
+
+
+async def take_off(system: Any, vehicle: Standalone, altitude: float, settle_s: float = 2.0) -> None:
+    """MAVSDK's arm + takeoff to `altitude` (m above home), once the vehicle is armable; then
+    `settle_s` of sim time for the hold to settle."""
+    from mavsdk.asyncio.plugins.action import ActionAsync
+    from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+    from standalone_helpers import sim_sleep
+
+    telemetry, action = TelemetryAsync(system), ActionAsync(system)
+    await until(telemetry.subscribe_health(), lambda h: h.is_armable, 15, "is_armable")
+    await action.set_takeoff_altitude(altitude)
+    await action.arm()
+    await action.takeoff()
+    await until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > altitude - 0.4, 40, "takeoff")
+    await sim_sleep(vehicle, settle_s)

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 from lossy_proxy import LossyProxy
+from mavsdk_session import until
 from ports import free_udp_port
 from pymavlink.dialects.v20 import development as mavlink
 from standalone_helpers import horizontal_distance, sim_sleep, standalone, truth_ned
@@ -29,19 +30,6 @@ from mavsdk.plugins.mission import MissionItem, MissionPlan  # noqa: E402
 SQUARE_NED = [(10.0, 0.0), (10.0, 10.0), (0.0, 10.0), (0.0, 0.0)]
 ACCEPTANCE_M = 2.0
 TAKEOFF_M = 5.0
-
-
-async def _until(generator: Any, predicate: Any, timeout: float, what: str) -> Any:
-    async def take() -> Any:
-        async for value in generator:
-            if predicate(value):
-                return value
-        return None
-
-    try:
-        return await asyncio.wait_for(take(), timeout)
-    except TimeoutError:
-        raise AssertionError(f"MAVSDK: timed out after {timeout:g} s waiting for {what}") from None
 
 
 RETRIES: dict[str, int] = {}  # what needed a user-level retry (reported, not failed on)
@@ -84,7 +72,7 @@ def test_mavsdk_over_10_percent_loss_and_reordering_downloads_params_uploads_and
                     assert system is not None
                     telemetry, action = TelemetryAsync(system), ActionAsync(system)
                     mission, param = MissionAsync(system), ParamAsync(system)
-                    await _until(telemetry.subscribe_health(), lambda h: h.is_armable, 30, "is_armable")
+                    await until(telemetry.subscribe_health(), lambda h: h.is_armable, 30, "is_armable")
 
                     params = await _retry("get_all_params", param.get_all_params)
                     got["params"] = len(params.int_params) + len(params.float_params) + len(params.custom_params)
@@ -102,12 +90,12 @@ def test_mavsdk_over_10_percent_loss_and_reordering_downloads_params_uploads_and
 
                     await _retry("set_takeoff_altitude", lambda: action.set_takeoff_altitude(TAKEOFF_M))
                     await _retry("arm", action.arm)
-                    await _until(telemetry.subscribe_armed(), bool, 10, "armed")
+                    await until(telemetry.subscribe_armed(), bool, 10, "armed")
                     await _retry("takeoff", action.takeoff)
-                    await _until(telemetry.subscribe_in_air(), bool, 20, "in air")
+                    await until(telemetry.subscribe_in_air(), bool, 20, "in air")
                     await sim_sleep(vehicle, 8.0 + 2.0 * 4.0)  # climb: sim seconds, whatever the machine
                     await _retry("start_mission", mission.start_mission)
-                    await _until(
+                    await until(
                         mission.subscribe_mission_progress(),
                         lambda p: p.current == p.total and p.total == len(items),
                         90,
