@@ -3,9 +3,12 @@
 
 - `land_detector` (PX4 land_detector): on the ground or flying;
 - `commander` (PX4 commander): arming checks, battery levels, failsafe triggers, auto-disarm;
-- `flight_tasks` (PX4 flight_mode_manager tasks): hold, takeoff, land, braking point;
+- `flight_mode_manager` and `flight_tasks` (PX4 flight_mode_manager): the mode's task per row —
+  hold, takeoff, land, braking point;
 - `navigator` (PX4 navigator): RTL, offboard; `mission.Mission`: the mission items;
-- `failure_detector` (PX4 FailureDetector) and `failure.reallocate` (PX4 ControlAllocator);
+  `geofence`, `rally`: the fence and the RTL destination;
+- `manual_input` (PX4 manual flight tasks, mc_att_control, mc_rate_control): the sticks;
+- `failure.MotorFailures` (PX4 FailureDetector and ControlAllocator): motor failures;
 - `cascade`: position → velocity → attitude → rate → allocation, compiled.
 
 What this facade adds is the contract's shape: an `Estimate` and a `Battery` in, an `Outcome`
