@@ -90,12 +90,27 @@ def _euler_deg(vehicle) -> np.ndarray:
     return np.degrees(np.array(to_euler(*q)))
 
 
-async def _stream(manual: ManualControlAsync, sticks: tuple[float, float, float, float], seconds: float, vehicle):
-    """MANUAL_CONTROL at ~20 Hz wall (x, y, z 0…1 MAVSDK's throttle, r) for `seconds` of sim time."""
-    end = vehicle.time_us + round(seconds * 1e6)
-    while vehicle.time_us < end:
-        await manual.set_manual_control_input(*sticks)
-        await asyncio.sleep(0.05)
+class _Sticks:
+    """MANUAL_CONTROL as a ground station sends it (x, y, z 0…1 MAVSDK's throttle, r): the current
+    sticks every 20 ms of wall time from a background task, so the stream has no gap while the test
+    switches modes or waits on telemetry (COM_RC_LOSS_T is 0.5 s of sim time: 125 ms at 4×)."""
+
+    def __init__(self, manual: ManualControlAsync, sticks: tuple[float, float, float, float]) -> None:
+        self.manual, self.sticks = manual, sticks
+        self.task = asyncio.ensure_future(self._run())
+
+    async def _run(self) -> None:
+        while True:
+            await self.manual.set_manual_control_input(*self.sticks)
+            await asyncio.sleep(0.02)
+
+    async def hold(self, sticks: tuple[float, float, float, float], seconds: float, vehicle) -> None:
+        """These sticks for `seconds` of sim time."""
+        self.sticks = sticks
+        await sim_sleep(vehicle, seconds)
+
+    def stop(self) -> None:
+        self.task.cancel()
 
 
 async def _airborne(vehicle, port, altitude: float = 8.0):
@@ -113,25 +128,29 @@ def test_mavsdk_manual_control_position_hold_move_yaw_land() -> None:
             m, system = await _airborne(vehicle, port)
             try:
                 manual, telemetry, action = ManualControlAsync(system), TelemetryAsync(system), ActionAsync(system)
-                await _stream(manual, (0.0, 0.0, 0.5, 0.0), 1.0, vehicle)  # sticks flowing before the switch
-                await manual.start_position_control()
-                await until(telemetry.subscribe_flight_mode(), lambda f: f == FlightMode.POSCTL, 10, "POSCTL")
-                here = truth_ned(vehicle)
-                await _stream(manual, (0.0, 0.0, 0.5, 0.0), 5.0, vehicle)
-                assert np.linalg.norm(truth_ned(vehicle) - here) < 0.5  # hold
-                await _stream(manual, (0.5, 0.0, 0.5, 0.0), 5.0, vehicle)  # half forward: expo 0.6 → ≈ 2.75 m/s
-                moved = truth_ned(vehicle) - here
-                assert moved[0] > 8.0 and abs(moved[2]) < 1.0
-                start_yaw = _euler_deg(vehicle)[2]
-                await _stream(manual, (0.0, 0.0, 0.5, 1.0), 1.0, vehicle)  # full right yaw: 150°/s
-                assert abs(_euler_deg(vehicle)[2] - start_yaw) > 60.0
-                await _stream(manual, (0.0, 0.0, 0.5, 0.0), 4.0, vehicle)  # brake, then lock
-                stop = truth_ned(vehicle)
-                await _stream(manual, (0.0, 0.0, 0.5, 0.0), 3.0, vehicle)
-                assert horizontal_distance(truth_ned(vehicle), stop) < 0.5
-                await _stream(manual, (0.0, 0.0, 0.0, 0.0), 12.0, vehicle)  # throttle low: descend 1.5 m/s, land
-                await until(telemetry.subscribe_landed_state(), lambda s: s == LandedState.ON_GROUND, 60, "landed")
-                await action.disarm()
+                sticks = _Sticks(manual, (0.0, 0.0, 0.5, 0.0))  # flowing before the switch, and throughout
+                try:
+                    await sim_sleep(vehicle, 1.0)
+                    await manual.start_position_control()
+                    await until(telemetry.subscribe_flight_mode(), lambda f: f == FlightMode.POSCTL, 10, "POSCTL")
+                    here = truth_ned(vehicle)
+                    await sticks.hold((0.0, 0.0, 0.5, 0.0), 5.0, vehicle)
+                    assert np.linalg.norm(truth_ned(vehicle) - here) < 0.5  # hold
+                    await sticks.hold((0.5, 0.0, 0.5, 0.0), 5.0, vehicle)  # half forward: ≈ 2.5 m/s
+                    moved = truth_ned(vehicle) - here
+                    assert moved[0] > 8.0 and abs(moved[2]) < 1.0
+                    start_yaw = _euler_deg(vehicle)[2]
+                    await sticks.hold((0.0, 0.0, 0.5, 1.0), 1.0, vehicle)  # full right yaw: 150°/s
+                    assert abs(_euler_deg(vehicle)[2] - start_yaw) > 60.0
+                    await sticks.hold((0.0, 0.0, 0.5, 0.0), 4.0, vehicle)  # brake, then lock
+                    stop = truth_ned(vehicle)
+                    await sticks.hold((0.0, 0.0, 0.5, 0.0), 3.0, vehicle)
+                    assert horizontal_distance(truth_ned(vehicle), stop) < 0.5
+                    sticks.sticks = (0.0, 0.0, 0.0, 0.0)  # throttle low: descend 1.5 m/s, land
+                    await until(telemetry.subscribe_landed_state(), lambda s: s == LandedState.ON_GROUND, 60, "landed")
+                    await action.disarm()
+                finally:
+                    sticks.stop()
             finally:
                 await m.__aexit__(None, None, None)
 
@@ -145,14 +164,18 @@ def test_mavsdk_manual_control_altitude_mode_holds_altitude_and_tilts() -> None:
             m, system = await _airborne(vehicle, port)
             try:
                 manual, telemetry = ManualControlAsync(system), TelemetryAsync(system)
-                await _stream(manual, (0.0, 0.0, 0.5, 0.0), 1.0, vehicle)
-                await manual.start_altitude_control()
-                await until(telemetry.subscribe_flight_mode(), lambda f: f == FlightMode.ALTCTL, 10, "ALTCTL")
-                z0 = truth_ned(vehicle)[2]
-                await _stream(manual, (0.3, 0.0, 0.5, 0.0), 3.0, vehicle)  # forward stick: nose down, speeds up
-                assert _euler_deg(vehicle)[1] < -3.0 and abs(truth_ned(vehicle)[2] - z0) < 0.6
-                await _stream(manual, (0.0, 0.0, 1.0, 0.0), 2.0, vehicle)  # full throttle: 3 m/s up
-                assert truth_ned(vehicle)[2] < z0 - 3.0
+                sticks = _Sticks(manual, (0.0, 0.0, 0.5, 0.0))
+                try:
+                    await sim_sleep(vehicle, 1.0)
+                    await manual.start_altitude_control()
+                    await until(telemetry.subscribe_flight_mode(), lambda f: f == FlightMode.ALTCTL, 10, "ALTCTL")
+                    z0 = truth_ned(vehicle)[2]
+                    await sticks.hold((0.3, 0.0, 0.5, 0.0), 3.0, vehicle)  # forward stick: nose down, speeds up
+                    assert _euler_deg(vehicle)[1] < -3.0 and abs(truth_ned(vehicle)[2] - z0) < 0.6
+                    await sticks.hold((0.0, 0.0, 1.0, 0.0), 2.0, vehicle)  # full throttle: 3 m/s up
+                    assert truth_ned(vehicle)[2] < z0 - 3.0
+                finally:
+                    sticks.stop()
             finally:
                 await m.__aexit__(None, None, None)
 
