@@ -793,7 +793,7 @@ class StackEngine:
                 self._failsafe(int(i), int(self._triggers[i]))
         if self._fence_watch:
             self._check_fence()
-        if self._sticks_used or self.count > 1:
+        if self._sticks_used:  # (until the first sample no row is manual: `rows.manual` stays clear)
             self._fly_sticks(dt)
         armed = r.armed
         if single:
@@ -844,8 +844,6 @@ class StackEngine:
         mc_rate_control); `guide_rows` leaves those rows' setpoints alone."""
         r, p = self.rows, self.p
         r.manual[:] = False
-        if not self._sticks_used:
-            return
         for i in _indices(r.armed & ((r.mode == POSITION) | (r.mode == ALTITUDE) | (r.mode == STABILIZED)
                                      | (r.mode == ACRO))):  # fmt: skip
             sticks = self.sticks[i]

@@ -38,12 +38,7 @@ def test_mavsdk_offboard_velocity_body_then_acceleration_ned() -> None:
             m, system = await connect(port)
             try:
                 telemetry, action, offboard = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
-                await until(telemetry.subscribe_health(), lambda h: h.is_armable, 15, "is_armable")
-                await action.set_takeoff_altitude(6.0)
-                await action.arm()
-                await action.takeoff()
-                await until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 5.7, 30, "6 m")
-                await sim_sleep(vehicle, 2.0)
+                await take_off(system, vehicle, 6.0)
 
                 await offboard.set_velocity_body(VelocityBodyYawspeed(0.0, 0.0, 0.0, 0.0))
                 await offboard.start()

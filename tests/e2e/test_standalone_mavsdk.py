@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from mavsdk_session import connect as _connect
 from mavsdk_session import first as _first
+from mavsdk_session import take_off
 from mavsdk_session import until as _until
 from mavsdk_session import wait_truth as _wait_truth
 from standalone_helpers import altitude, horizontal_distance, sim_sleep, standalone, truth_ned
@@ -141,11 +142,7 @@ def test_mavsdk_goto_offboard_and_land() -> None:
             m, system = await _connect(port)
             try:
                 telemetry, action, offboard = TelemetryAsync(system), ActionAsync(system), OffboardAsync(system)
-                await _until(telemetry.subscribe_health(), lambda h: h.is_armable, 15, "is_armable")
-                await action.set_takeoff_altitude(6.0)
-                await action.arm()
-                await action.takeoff()
-                await _until(telemetry.subscribe_position(), lambda p: p.relative_altitude_m > 5.7, 30, "6 m")
+                await take_off(system, vehicle, 6.0, 0.0)
 
                 lat, lon, _ = ned_to_geodetic(np.array([8.0, -6.0, -6.0]), home)
                 await action.goto_location(float(lat), float(lon), home.altitude_m + 8.0, 90.0)
