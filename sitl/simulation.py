@@ -20,6 +20,8 @@ from sitl.rejections import Rejections
 from sitl.vehicle import Vehicle, load_vehicle
 
 DEFAULT_STEP_US = 4000  # 250 Hz, PX4's lockstep sensor rate
+ACTUATOR_LIMITS = (0.0, 1.0)  # normalized
+ROTOR_SPEED_LIMITS = (0.0, 1e9)  # rad/s: only negative speeds are clipped
 
 
 class CommandError(ValueError):
@@ -135,16 +137,11 @@ class Simulation:
             raise CommandError("give exactly one of actuators= or rotor_speeds=")
         if actuators is not None:
             kind, held = ACTUATORS, self._actuators
-            self._accept(actuators, held, "actuator", 0.0, 1.0)
+            self._accept(actuators, held, "actuator", *ACTUATOR_LIMITS)
         else:
             kind, held = ROTOR_SPEEDS, self._speeds
-            self._accept(rotor_speeds, held, "rotor speed", 0.0, 1e9)
-        wind_arr = self._zero_wind if wind is None else self._environment(wind, (self.count, 3), "wind")
-        rho = (
-            self._reference_density
-            if air_density is None
-            else self._environment(air_density, (self.count,), "air_density")
-        )
+            self._accept(rotor_speeds, held, "rotor speed", *ROTOR_SPEED_LIMITS)
+        wind_arr, rho = self.environment_arrays(wind, air_density)
         run_batch(
             self.state.array,
             self.state.landed,
@@ -161,6 +158,40 @@ class Simulation:
         )
         self.time_us += self.dt_us
         return self.outputs
+
+    # --- the step inside a caller's kernel (`sitl.world_kernel`) -------------------------------
+    def environment_arrays(self, wind: Any = None, air_density: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """The wind and density arrays the compiled step is given for `step`'s `wind` and
+        `air_density` (validated: a non-finite value is refused and counted, calm air or the
+        reference density used instead)."""
+        wind_arr = self._zero_wind if wind is None else self._environment(wind, (self.count, 3), "wind")
+        rho = (
+            self._reference_density
+            if air_density is None
+            else self._environment(air_density, (self.count,), "air_density")
+        )
+        return wind_arr, rho
+
+    def kernel_arguments(self, kind: int) -> tuple[Any, ...]:
+        """`integrators.step_batch`'s arguments but the command, wind, density and row bounds, with
+        the held commands of `kind` (ACTUATORS or ROTOR_SPEEDS) first: for a caller that runs the
+        step inside its own kernel, validating the commands into the held row there
+        (`accept_commands`) and calling `commit` after. Views of live arrays: valid until a reset."""
+        held = self._actuators if kind == ACTUATORS else self._speeds
+        s, p = self.state, self.params
+        return (held, s.array, s.landed, kind, p.vehicle, p.rotors, self._dt, self.substeps, self._method, self._work,
+                self._out)  # fmt: skip
+
+    def command_limits(self, kind: int) -> tuple[float, float]:
+        """The [low, high] commands of `kind` are clipped to (actuators normalized, rotor speeds rad/s)."""
+        return ACTUATOR_LIMITS if kind == ACTUATORS else ROTOR_SPEED_LIMITS
+
+    def commit(self, commands: np.ndarray, kind: int, refused: int) -> None:
+        """After a step run by a caller's kernel from `kernel_arguments`: the clock moves on one
+        step, and the `refused` rows of `commands` are counted as `step` counts them."""
+        if refused:
+            self._report_refused(commands, "actuator" if kind == ACTUATORS else "rotor speed")
+        self.time_us += self.dt_us
 
     def _accept(self, value: Any, held: np.ndarray, what: str, lo: float, hi: float) -> None:
         """Copy valid rows of `value` into `held`; refuse (count, keep last) non-finite rows."""
@@ -182,11 +213,14 @@ class Simulation:
                 f"(shape ({width},) or {held.shape}), got shape {array.shape}"
             )
         if accept_commands(array, held, lo, hi):
-            for i in np.flatnonzero(~np.isfinite(array).all(axis=1)):
-                self.rejections.reject(
-                    f"non-finite {what} command",
-                    f"vehicle {i} at t={self.time_us} µs: {array[i].tolist()}; holding the last valid command",
-                )
+            self._report_refused(array, what)
+
+    def _report_refused(self, array: np.ndarray, what: str) -> None:
+        for i in np.flatnonzero(~np.isfinite(array).all(axis=1)):
+            self.rejections.reject(
+                f"non-finite {what} command",
+                f"vehicle {i} at t={self.time_us} µs: {array[i].tolist()}; holding the last valid command",
+            )
 
     def _environment(self, value: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
         array = value if type(value) is np.ndarray and value.dtype == np.float64 else np.asarray(value, dtype=float)

@@ -13,8 +13,12 @@ from typing import Any
 
 import numpy as np
 
+from sitl import world_kernel
 from sitl.env import EnvironmentConfig, MagneticField, Wind, atmosphere, wgs84_gravity
+from sitl.model import ACTUATORS, ROTOR_SPEEDS
 from sitl.model import params as P
+from sitl.model.array_table import ArrayTable
+from sitl.model.batch import PARALLEL_THRESHOLD
 from sitl.model.state import State
 from sitl.sensors.base import Streams, Truth
 from sitl.sensors.suite import Readings, SensorSuite
@@ -32,7 +36,12 @@ class World:
     Observers (`observers=[fn]` or `add_observer(fn)`) are called as `fn(world)` after every step,
     once the new truth and readings are in place (a flight recorder, a checker). They must not
     raise; they run in the stepping thread, in the order they were added.
+
+    Each step is one compiled call (`sitl.world_kernel`) when the world allows it; `compiled =
+    False` makes every step take the Python route, sensor by sensor (the same bits: tests compare).
     """
+
+    compiled = True
 
     def __init__(
         self,
@@ -81,6 +90,7 @@ class World:
         )
         self.last_truth = self._new_truth()
         self.readings: Readings = self.sensors.update(self.last_truth)
+        self._plan = CompiledStep.of(self)
 
     def reset(self, **initial: Any) -> None:
         """Back to t = 0 from a new initial state (see `State.initial`), sensors and wind restarted
@@ -163,11 +173,102 @@ class World:
         density = None
         if self._density_scaling:
             density = atmosphere.density(self.environment.home.altitude_m - s.position[:, 2])
-        self.sim.step(actuators, rotor_speeds=rotor_speeds, wind=core_wind, air_density=density)
-        self.last_truth = self.truth()
-        self.readings = self.sensors.update(self.last_truth)
+        plan = self._plan
+        if plan is None or not self.compiled or not plan.step(self, actuators, rotor_speeds, core_wind, density):
+            self.sim.step(actuators, rotor_speeds=rotor_speeds, wind=core_wind, air_density=density)
+            self.last_truth = self.truth()
+            self.readings = self.sensors.update(self.last_truth)
         for rf in self._reading_filters:
             self.readings = rf(self, self.readings)
         for fn in self._observers:
             fn(self)
         return self.readings
+
+
+class CompiledStep:
+    """`World.step` as one `world_kernel.world_step` call: the kernel's argument groups, built
+    once for the world's arrays (again after a reset), and the Python decisions around the call."""
+
+    @classmethod
+    def of(cls, world: World) -> CompiledStep | None:
+        """The plan for `world`, or None when its sensors need the Python route every step (more
+        than one IMU, baro or magnetometer, one not fitted, an IMU vibration term) or its batch
+        is split over threads."""
+        suite = world.sensors
+        if world.count >= PARALLEL_THRESHOLD or not (len(suite.imus) == len(suite.baros) == len(suite.mags) == 1):
+            return None
+        if suite.imus[0].kernel_arguments(world.last_truth) is None:
+            return None
+        return cls(world)
+
+    def __init__(self, world: World) -> None:
+        sim, suite, truth = world.sim, world.sensors, world.last_truth
+        self.state = sim.state
+        self.imu, self.baro, self.mag = suite.imus[0], suite.baros[0], suite.mags[0]
+        self.core = {kind: sim.kernel_arguments(kind) for kind in (ACTUATORS, ROTOR_SPEEDS)}
+        self.limits = {kind: sim.command_limits(kind) for kind in (ACTUATORS, ROTOR_SPEEDS)}
+        self.shapes = {kind: self.core[kind][0].shape for kind in (ACTUATORS, ROTOR_SPEEDS)}
+        self.imu_in = self.imu.kernel_arguments(truth)
+        self.baro_in = self.baro.kernel_arguments(truth)
+        _held, _state, _landed, _kind, _vp, _rp, self.dt, self.substeps, self.method, _work, _out = self.core[ACTUATORS]
+        self.home_altitude = self.baro_in[3]
+        self.tables: dict[int, ArrayTable] = {}  # per command kind, for the magnetometer's current field
+        # what a sensor that is not due is handed (never read): one specialisation of the kernel
+        self.idle = (self.imu.output(), self.baro.output(), self.mag.output())
+
+    def _table(self, kind: int, mag_in: tuple[Any, ...]) -> np.ndarray:
+        table = self.tables.get(kind)
+        if table is None or not table.holds(world_kernel.MAG_FIELD, mag_in[1]):
+            assert self.imu_in is not None  # `of` builds no plan otherwise
+            table = self.tables[kind] = world_kernel.table(self.core[kind], self.imu_in, self.baro_in, mag_in)
+        return table.table
+
+    def step(self, world: World, actuators: Any, rotor_speeds: Any, wind: Any, density: Any) -> bool:
+        """Take `World.step`'s step in one kernel call; False (nothing done) when this step needs
+        the Python route: a command that is not a float64 array of the held shape (the route that
+        converts it or says what is wrong), a magnetic-field lookup due, a reset world."""
+        sim = world.sim
+        if rotor_speeds is None:
+            kind, commands = ACTUATORS, actuators
+        elif actuators is None:
+            kind, commands = ROTOR_SPEEDS, rotor_speeds
+        else:
+            return False
+        if type(commands) is not np.ndarray or commands.dtype != np.float64 or commands.shape != self.shapes[kind]:
+            return False
+        if sim.state is not self.state:  # reset from outside the world: the arrays are new
+            world._plan = CompiledStep.of(world)
+            return False
+        t = sim.time_us + sim.dt_us
+        mag = self.mag
+        mag_due = t >= mag.schedule.next_us
+        mag_in = mag.kernel_arguments(world.last_truth)
+        if mag_in is None or (mag_due and not mag.field_current(t)):
+            return False
+        imu, baro = self.imu, self.baro
+        imu_out, baro_out, mag_out = self.idle
+        due = 0
+        if t >= imu.schedule.next_us and imu.schedule.due(t):
+            due |= world_kernel.IMU
+            imu_out = imu.output()
+        if t >= baro.schedule.next_us and baro.schedule.due(t):
+            due |= world_kernel.BARO
+            baro_out = baro.output()
+        if mag_due and mag.schedule.due(t):
+            due |= world_kernel.MAG
+            mag_out = mag.output()
+        wind_array, rho = sim.environment_arrays(wind, density)
+        low, high = self.limits[kind]
+        refused = world_kernel.world_step(
+            commands, wind_array, rho, imu_out, baro_out, mag_out, self._table(kind, mag_in), due, low, high, kind,
+            self.dt, self.substeps, self.method, t * 1e-6, self.home_altitude,
+        )  # fmt: skip
+        sim.commit(commands, kind, refused)
+        truth = world.last_truth = world.truth()
+        world.readings = world.sensors.collect(
+            truth,
+            imu.sample(t, imu_out) if due & world_kernel.IMU else None,
+            baro.sample(t, baro_out) if due & world_kernel.BARO else None,
+            mag.sample(t, mag_out) if due & world_kernel.MAG else None,
+        )
+        return True

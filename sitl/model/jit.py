@@ -36,7 +36,7 @@ from numba.core.caching import CacheImpl, UserProvidedCacheLocator
 F = TypeVar("F", bound=Callable[..., Any])
 
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
-_KERNEL_MARKERS = (b"sitl.model.jit import", b"import numba")
+_KERNEL_MARKERS = (b"sitl.model.jit import", b"import numba", b"from numba")
 
 
 def cache_key(root: Path = PACKAGE_DIR) -> str:

@@ -152,10 +152,27 @@ class Barometer(Sensor):
             c.ground_effect_height_m, inverse_hover_speed2,
         ])  # fmt: skip
 
+    def kernel_arguments(self, truth: Truth) -> tuple[Any, ...]:
+        """`measure_rows`' inputs before and after its `time_s` (position, rotor speed, ground,
+        home altitude; drift, coefficients, noise), for a caller that takes the sample inside its
+        own kernel (`sitl.world_kernel`). Views of live arrays: valid until a reset."""
+        return (
+            truth.position, truth.rotor_speed, truth.ground_down, truth.home.altitude_m, self.drift, self._coef,
+            self._noise.rows,
+        )  # fmt: skip
+
+    def output(self) -> np.ndarray:
+        """A new array for one sample's values (pressure, altitude, temperature rows, (3, N))."""
+        return np.empty((3, self.count))
+
+    def sample(self, time_us: int, out: np.ndarray) -> Sample:
+        """The sample `measure_rows` wrote into `out` (from `output`)."""
+        return Sample(time_us, self.instance, out[0], out[1], out[2])
+
     def update(self, truth: Truth) -> Sample | None:
         if truth.time_us < self.schedule.next_us or not self.schedule.due(truth.time_us):
             return None
-        out = np.empty((3, self.count))
+        out = self.output()
         args = (
             truth.position, truth.rotor_speed, truth.ground_down, truth.home.altitude_m, truth.time_us * 1e-6,
             self.drift, self._coef, self._noise.rows, out,
@@ -163,12 +180,12 @@ class Barometer(Sensor):
         if self.count < PARALLEL_THRESHOLD:
             _measure(*args)
         else:
-            over_rows(_measure_rows, self.count, *args)
-        return Sample(truth.time_us, self.instance, out[0], out[1], out[2])
+            over_rows(measure_rows, self.count, *args)
+        return self.sample(truth.time_us, out)
 
 
 @njit
-def _measure_rows(position, rotor_speed, ground_down, home_altitude, time_s, drift, coef, noise, out, start, stop):
+def measure_rows(position, rotor_speed, ground_down, home_altitude, time_s, drift, coef, noise, out, start, stop):
     """The module docstring's equations for N vehicles, the drift advanced in place. `coef`:
     [φ, drift gain, noise σ Pa, temperature offset, temperature σ, warm-up K, warm-up τ, k_T,
     propwash Pa, ground effect Pa, ground-effect height, 1/Ω_hover²]; noise from the bank's
@@ -199,5 +216,5 @@ def _measure_rows(position, rotor_speed, ground_down, home_altitude, time_s, dri
 
 @njit
 def _measure(position, rotor_speed, ground_down, home_altitude, time_s, drift, coef, noise, out):
-    """`_measure_rows` over every vehicle, in one call (the few-vehicle path)."""
-    _measure_rows(position, rotor_speed, ground_down, home_altitude, time_s, drift, coef, noise, out, 0, out.shape[1])
+    """`measure_rows` over every vehicle, in one call (the few-vehicle path)."""
+    measure_rows(position, rotor_speed, ground_down, home_altitude, time_s, drift, coef, noise, out, 0, out.shape[1])

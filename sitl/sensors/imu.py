@@ -25,6 +25,7 @@ it aliases into the samples as it does in a real airframe.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -137,7 +138,7 @@ CHANNELS = (("accel", "white"), ("accel", "bias"), ("gyro", "white"), ("gyro", "
 
 
 @njit
-def _measure_rows(specific_force, body_rate, vibration, turn_on, bias, coef, matrix, noise, out, start, stop):
+def measure_rows(specific_force, body_rate, vibration, turn_on, bias, coef, matrix, noise, out, start, stop):
     """clip(M (truth + turn-on + b + vibration) + σ w) for both triads of N vehicles, the
     Gauss–Markov biases b advanced in place (the turn-on bias is fixed for the run). Triad t
     (0 accel, 1 gyro) reads `turn_on[t]`, `bias[t]`, `coef[t]`, `matrix[t]` and draws from the noise
@@ -205,10 +206,29 @@ class Imu(Sensor):
             axis=1,
         )
 
+    def kernel_arguments(self, truth: Truth) -> tuple[Any, ...] | None:
+        """`measure_rows`' inputs for this instance but `out` and the row bounds, for a caller that
+        takes the sample inside its own kernel (`sitl.world_kernel`); None while a vibration term
+        needs its rotor phases stepped in Python. Views of live arrays: valid until a reset."""
+        if self._vibrating:
+            return None
+        return (
+            truth.specific_force, truth.body_rate, self._still, self.turn_on_bias, self.bias, self._coef,
+            self._matrix, self._noise.rows,
+        )  # fmt: skip
+
+    def output(self) -> np.ndarray:
+        """A new array for one sample's values (accel then gyro, (2, N, 3))."""
+        return np.empty((2, self.count, 3))
+
+    def sample(self, time_us: int, out: np.ndarray) -> Sample:
+        """The sample `measure_rows` wrote into `out` (from `output`)."""
+        return Sample(time_us, self.instance, out[0], out[1])
+
     def update(self, truth: Truth) -> Sample | None:
         if truth.time_us < self.schedule.next_us or not self.schedule.due(truth.time_us):
             return None
-        out = np.empty((2, self.count, 3))
+        out = self.output()
         args = (
             truth.specific_force, truth.body_rate,
             self._vibration(truth, self.schedule.period_s) if self._vibrating else self._still, self.turn_on_bias,
@@ -217,11 +237,11 @@ class Imu(Sensor):
         if self.count < PARALLEL_THRESHOLD:
             _measure(*args)
         else:
-            over_rows(_measure_rows, self.count, *args)
-        return Sample(truth.time_us, self.instance, out[0], out[1])
+            over_rows(measure_rows, self.count, *args)
+        return self.sample(truth.time_us, out)
 
 
 @njit
 def _measure(specific_force, body_rate, vibration, turn_on, bias, coef, matrix, noise, out):
-    """`_measure_rows` over every vehicle, in one call (no row bounds to pass: this is the N = 1 path)."""
-    _measure_rows(specific_force, body_rate, vibration, turn_on, bias, coef, matrix, noise, out, 0, out.shape[1])
+    """`measure_rows` over every vehicle, in one call (no row bounds to pass: this is the N = 1 path)."""
+    measure_rows(specific_force, body_rate, vibration, turn_on, bias, coef, matrix, noise, out, 0, out.shape[1])

@@ -11,6 +11,7 @@ random walk 6.4e-6 G/√s with τ 600 s; hard-iron bias 0 unless configured.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -80,29 +81,53 @@ class Magnetometer(Sensor):
         sigma = config.noise_density / np.sqrt(dt)
         self._coef = np.array([phi, *np.broadcast_to(gain, (3,)), sigma, *config.hard_iron])
         self._field_due_us = 0
+        self._arguments: tuple[Any, ...] | None = None
 
     def field_ned(self, truth: Truth) -> np.ndarray:
         """WMM field (N, 3) gauss, NED, refreshed every `field_update_s` of sim time."""
         if self._field_ned is None or truth.time_us >= self._field_due_us:
             lat, lon, alt = ned_to_geodetic(truth.position, truth.home)
             self._field_ned = np.asarray(self.model.ned_gauss(lat, lon, alt), dtype=float).reshape(-1, 3)
+            self._arguments = None  # kernel_arguments' tuple holds the old field
             self._field_due_us = truth.time_us + round(self.config.field_update_s * 1e6)
         return self._field_ned
+
+    def field_current(self, time_us: int) -> bool:
+        """Whether a sample at `time_us` would use the field already looked up (no WMM refresh due)."""
+        return self._field_ned is not None and time_us < self._field_due_us
+
+    def kernel_arguments(self, truth: Truth) -> tuple[Any, ...] | None:
+        """`measure_rows`' inputs but `out` and the row bounds, for a caller that takes the sample
+        inside its own kernel (`sitl.world_kernel`) while `field_current`; None before the first
+        field lookup. Views of live arrays, the same tuple until the field is looked up again."""
+        if self._field_ned is None:
+            return None
+        if self._arguments is None or self._arguments[0] is not truth.attitude:
+            self._arguments = (truth.attitude, self._field_ned, self.bias, self._coef, self._noise.rows)
+        return self._arguments
+
+    def output(self) -> np.ndarray:
+        """A new array for one sample's values ((N, 3) gauss)."""
+        return np.empty((self.count, 3))
+
+    def sample(self, time_us: int, out: np.ndarray) -> Sample:
+        """The sample `measure_rows` wrote into `out` (from `output`)."""
+        return Sample(time_us, self.instance, out)
 
     def update(self, truth: Truth) -> Sample | None:
         if truth.time_us < self.schedule.next_us or not self.schedule.due(truth.time_us):
             return None
-        value = np.empty((self.count, 3))
+        value = self.output()
         args = (truth.attitude, self.field_ned(truth), self.bias, self._coef, self._noise.rows, value)
         if self.count < PARALLEL_THRESHOLD:
             _measure(*args)
         else:
-            over_rows(_measure_rows, self.count, *args)
-        return Sample(truth.time_us, self.instance, value)
+            over_rows(measure_rows, self.count, *args)
+        return self.sample(truth.time_us, value)
 
 
 @njit
-def _measure_rows(attitude, field_ned, bias, coef, noise, out, start, stop):
+def measure_rows(attitude, field_ned, bias, coef, noise, out, start, stop):
     """Rᵀ m_WMM + hard iron + b + σ w for N vehicles, the bias advanced in place. `coef`:
     [φ, gain x, gain y, gain z, σ, hard iron x, y, z]; noise drawn from the bank's channels (bias,
     white), three of each per vehicle; vehicles start…stop−1."""
@@ -120,5 +145,5 @@ def _measure_rows(attitude, field_ned, bias, coef, noise, out, start, stop):
 
 @njit
 def _measure(attitude, field_ned, bias, coef, noise, out):
-    """`_measure_rows` over every vehicle, in one call (the few-vehicle path)."""
-    _measure_rows(attitude, field_ned, bias, coef, noise, out, 0, out.shape[0])
+    """`measure_rows` over every vehicle, in one call (the few-vehicle path)."""
+    measure_rows(attitude, field_ned, bias, coef, noise, out, 0, out.shape[0])

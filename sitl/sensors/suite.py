@@ -123,14 +123,32 @@ class SensorSuite:
     def update(self, truth: Truth) -> Readings:
         """Feed one instant of truth (every physics step); collect the samples that are due."""
         imus, baros, mags = self.imus, self.baros, self.mags
-        optional = self._optional
         return Readings(
             [imus[0].update(truth)] if len(imus) == 1 else [s.update(truth) for s in imus],
             [baros[0].update(truth)] if len(baros) == 1 else [s.update(truth) for s in baros],
             [mags[0].update(truth)] if len(mags) == 1 else [s.update(truth) for s in mags],
-            None if self.gps is None else self.gps.update(truth),
-            *((None, None, None) if optional is None else (None if s is None else s.update(truth) for s in optional)),
+            *self._update_others(truth),
         )
+
+    def collect(
+        self,
+        truth: Truth,
+        imu_sample: imu.Sample | None,
+        baro_sample: barometer.Sample | None,
+        mag_sample: magnetometer.Sample | None,
+    ) -> Readings:
+        """`update` for a suite of one IMU, baro and magnetometer whose samples of this instant
+        the caller's kernel took (`sitl.world_kernel`): the other sensors update here."""
+        return Readings([imu_sample], [baro_sample], [mag_sample], *self._update_others(truth))
+
+    def _update_others(self, truth: Truth) -> tuple[Any, Any, Any, Any]:
+        """The GPS, rangefinder, optical-flow and airspeed samples due now (Readings' order)."""
+        gps = None if self.gps is None else self.gps.update(truth)
+        optional = self._optional
+        if optional is None:
+            return gps, None, None, None
+        rangefinder, flow, airspeed = (None if s is None else s.update(truth) for s in optional)
+        return gps, rangefinder, flow, airspeed
 
     def sensors(self) -> list[Any]:
         single = [self.gps, self.rangefinder, self.optical_flow, self.airspeed]

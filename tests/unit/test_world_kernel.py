@@ -1,0 +1,80 @@
+"""The world's step as one compiled call (`sitl.world_kernel`) gives the Python route's bits."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from sitl import world_kernel
+from sitl.env import EnvironmentConfig
+from sitl.env.wind import WindConfig
+from sitl.world import World
+
+
+def _values(world: World) -> list[np.ndarray]:
+    """Every number a step leaves: the state, the core's outputs, every sample's arrays."""
+    r = world.readings
+    out = [world.state.array.copy(), world.sim.output_array.copy(), np.array([world.time_us])]
+    for group in (r.imu, r.baro, r.mag):
+        for s in group:
+            if s is not None:
+                out += [np.ravel(getattr(s, f)) for f in s.__slots__ if isinstance(getattr(s, f), np.ndarray)]
+                out.append(np.array([s.time_us]))
+    if r.gps is not None:
+        out += [np.ravel(r.gps.lat_deg), np.ravel(r.gps.position_ned), np.ravel(r.gps.velocity_ned)]
+    return out
+
+
+def _fly(compiled: bool, count: int, steps: int, **world: Any) -> tuple[list[np.ndarray], dict[str, int]]:
+    w = World("iris", count, seed=list(range(7, 7 + count)), **world)
+    w.compiled = compiled
+    w.reset(position=[0.0, 0.0, -10.0], rotor_speed=w.vehicle.hover_speeds())
+    hover = np.tile(w.vehicle.hover_commands(), (count, 1))
+    values: list[np.ndarray] = []
+    for k in range(steps):
+        commands = hover * (1.0 + 0.05 * np.sin(k / 15.0))
+        if k == 300:
+            commands[count - 1, 2] = np.nan  # a refused row: held, counted, on both routes
+        if k % 11 == 0:
+            w.step(actuators=commands.tolist())  # not a float64 array: the converting route
+        elif 400 <= k < 450:
+            w.step(rotor_speeds=np.tile(w.vehicle.hover_speeds(), (count, 1)) * 0.99)
+        else:
+            w.step(actuators=commands)
+        if k == 700:
+            w.sim.reset(position=[1.0, 2.0, -5.0])  # new state arrays behind the world's back
+        values += _values(w)
+    return values, dict(w.sim.rejections.counts)
+
+
+@pytest.mark.parametrize("count", [1, 3])
+def test_the_compiled_step_gives_the_python_routes_bits(count: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    calls = []
+    kernel = world_kernel.world_step
+    monkeypatch.setattr(world_kernel, "world_step", lambda *a: calls.append(1) or kernel(*a))
+    env = EnvironmentConfig(wind=WindConfig(velocity=(3.0, -1.0, 0.0), turbulence_w20=4.0))
+    compiled, refused = _fly(True, count, 1200, environment=env)
+    taken = len(calls)
+    python, refused_python = _fly(False, count, 1200, environment=env)
+    assert len(calls) == taken  # the Python route never calls the kernel
+    # most steps take the kernel: not the converted commands (1 in 11), the field lookups (1 s),
+    # the step after the outside reset
+    assert taken > 1200 * 0.85
+    assert refused == refused_python and sum(refused.values()) == 1
+    assert len(compiled) == len(python)
+    for a, b in zip(compiled, python, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_world_the_kernel_cannot_take_uses_the_python_route(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(world_kernel, "world_step", lambda *a: pytest.fail("the kernel was called"))
+    two_imus = World("iris", overrides={"sensors": {"imu": {"instances": 2}}})
+    vibrating = World("iris", overrides={"sensors": {"imu": {"vibration_accel": 0.5}}})
+    no_mag = World("iris", overrides={"sensors": {"mag": {"enabled": False}}})
+    for w in (two_imus, vibrating, no_mag):
+        for _ in range(5):
+            w.step(actuators=w.vehicle.hover_commands()[None, :])
+        assert w.time_us == 5 * w.sim.dt_us
+    assert len(two_imus.readings.imu) == 2 and two_imus.readings.imu[1] is not None
