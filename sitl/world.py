@@ -205,23 +205,23 @@ class CompiledStep:
         sim, suite, truth = world.sim, world.sensors, world.last_truth
         self.state = sim.state
         self.imu, self.baro, self.mag = suite.imus[0], suite.baros[0], suite.mags[0]
-        self.core = {kind: sim.kernel_arguments(kind) for kind in (ACTUATORS, ROTOR_SPEEDS)}
-        self.limits = {kind: sim.command_limits(kind) for kind in (ACTUATORS, ROTOR_SPEEDS)}
-        self.shapes = {kind: self.core[kind][0].shape for kind in (ACTUATORS, ROTOR_SPEEDS)}
-        self.imu_in = self.imu.kernel_arguments(truth)
-        self.baro_in = self.baro.kernel_arguments(truth)
-        _held, _state, _landed, _kind, _vp, _rp, self.dt, self.substeps, self.method, _work, _out = self.core[ACTUATORS]
-        self.home_altitude = self.baro_in[3]
-        self.tables: dict[int, ArrayTable] = {}  # per command kind, for the magnetometer's current field
+        imu_in = self.imu.kernel_arguments(truth)
+        baro_in = self.baro.kernel_arguments(truth)
+        mag_in = self.mag.kernel_arguments(truth)
+        assert imu_in is not None and mag_in is not None  # `of` builds no plan otherwise
+        _held, _state, _landed, _kind, _vp, _rp, self.dt, self.substeps, self.method, _work, _out = (
+            sim.kernel_arguments(ACTUATORS)
+        )
+        self.home_altitude = baro_in[3]
+        # per command kind: (the held commands' shape, clip limits, the kernel's table)
+        self.kinds: dict[int, tuple[tuple[int, ...], float, float, ArrayTable]] = {}
+        for kind in (ACTUATORS, ROTOR_SPEEDS):
+            core = sim.kernel_arguments(kind)
+            table = world_kernel.table(core, imu_in, baro_in, mag_in)
+            self.kinds[kind] = (core[0].shape, *sim.command_limits(kind), table)
+        self.calm = sim.environment_arrays(None, None)  # still air at the reference density
         # what a sensor that is not due is handed (never read): one specialisation of the kernel
         self.idle = (self.imu.output(), self.baro.output(), self.mag.output())
-
-    def _table(self, kind: int, mag_in: tuple[Any, ...]) -> np.ndarray:
-        table = self.tables.get(kind)
-        if table is None or not table.holds(world_kernel.MAG_FIELD, mag_in[1]):
-            assert self.imu_in is not None  # `of` builds no plan otherwise
-            table = self.tables[kind] = world_kernel.table(self.core[kind], self.imu_in, self.baro_in, mag_in)
-        return table.table
 
     def step(self, world: World, actuators: Any, rotor_speeds: Any, wind: Any, density: Any) -> bool:
         """Take `World.step`'s step in one kernel call; False (nothing done) when this step needs
@@ -234,7 +234,8 @@ class CompiledStep:
             kind, commands = ROTOR_SPEEDS, rotor_speeds
         else:
             return False
-        if type(commands) is not np.ndarray or commands.dtype != np.float64 or commands.shape != self.shapes[kind]:
+        shape, low, high, table = self.kinds[kind]
+        if type(commands) is not np.ndarray or commands.dtype != np.float64 or commands.shape != shape:
             return False
         if sim.state is not self.state:  # reset from outside the world: the arrays are new
             world._plan = CompiledStep.of(world)
@@ -242,9 +243,12 @@ class CompiledStep:
         t = sim.time_us + sim.dt_us
         mag = self.mag
         mag_due = t >= mag.schedule.next_us
-        mag_in = mag.kernel_arguments(world.last_truth)
-        if mag_in is None or (mag_due and not mag.field_current(t)):
+        if mag_due and not mag.field_current(t):
             return False
+        mag_in = mag.kernel_arguments(world.last_truth)
+        assert mag_in is not None  # field_current
+        if not table.holds(world_kernel.MAG_FIELD, mag_in[1]):  # a new field was looked up
+            table.replace(world_kernel.MAG_FIELD, mag_in[1])
         imu, baro = self.imu, self.baro
         imu_out, baro_out, mag_out = self.idle
         due = 0
@@ -257,11 +261,10 @@ class CompiledStep:
         if mag_due and mag.schedule.due(t):
             due |= world_kernel.MAG
             mag_out = mag.output()
-        wind_array, rho = sim.environment_arrays(wind, density)
-        low, high = self.limits[kind]
+        wind_array, rho = self.calm if wind is None and density is None else sim.environment_arrays(wind, density)
         refused = world_kernel.world_step(
-            commands, wind_array, rho, imu_out, baro_out, mag_out, self._table(kind, mag_in), due, low, high, kind,
-            self.dt, self.substeps, self.method, t * 1e-6, self.home_altitude,
+            commands, wind_array, rho, imu_out, baro_out, mag_out, table.table, due, low, high, kind, self.dt,
+            self.substeps, self.method, t * 1e-6, self.home_altitude,
         )  # fmt: skip
         sim.commit(commands, kind, refused)
         truth = world.last_truth = world.truth()

@@ -32,15 +32,24 @@ class ArrayTable:
     def __init__(self, arrays: Sequence[np.ndarray], layout: Sequence[tuple[type, int]]) -> None:
         if len(arrays) != len(layout):
             raise ValueError(f"{len(arrays)} arrays for a layout of {len(layout)}")
-        self.arrays = tuple(arrays)  # kept alive as long as the table is
+        self.arrays = list(arrays)  # kept alive as long as the table is
+        self.layout = tuple(layout)
         self.table = np.zeros((len(arrays), COLUMNS), dtype=np.int64)
-        for k, (array, (dtype, ndim)) in enumerate(zip(self.arrays, layout, strict=True)):
-            if array.dtype != dtype or array.ndim != ndim:
-                want = f"a {ndim}-d {np.dtype(dtype)} array"
-                raise TypeError(f"row {k}: expected {want}, got a {array.ndim}-d {array.dtype} one")
-            self.table[k, 0] = array.ctypes.data
-            self.table[k, 1 : 1 + ndim] = array.shape
-            self.table[k, 1 + MAX_DIMS : 1 + MAX_DIMS + ndim] = array.strides
+        for k, array in enumerate(arrays):
+            self.replace(k, array)
+
+    def replace(self, k: int, array: np.ndarray) -> None:
+        """Row k describes `array` from now on (a replaced array: the old one may be freed)."""
+        dtype, ndim = self.layout[k]
+        if array.dtype != dtype or array.ndim != ndim:
+            want = f"a {ndim}-d {np.dtype(dtype)} array"
+            raise TypeError(f"row {k}: expected {want}, got a {array.ndim}-d {array.dtype} one")
+        row = self.table[k]
+        row[:] = 0
+        row[0] = array.__array_interface__["data"][0]
+        row[1 : 1 + ndim] = array.shape
+        row[1 + MAX_DIMS : 1 + MAX_DIMS + ndim] = array.strides
+        self.arrays[k] = array
 
     def holds(self, k: int, array: np.ndarray) -> bool:
         """Whether row k is `array` (the same object: a replaced array needs a new table)."""
