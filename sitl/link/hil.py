@@ -11,10 +11,12 @@ HIL_SENSOR's `fields_updated` names the groups sampled at this instant, always w
 from __future__ import annotations
 
 import numpy as np
+from numba import float64, int64, uint8
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.env.geodesy import ned_point_to_geodetic
 from sitl.link import wire
+from sitl.model.array_table import ArrayTable, view
 from sitl.model.jit import njit
 from sitl.model.rigid_body import rotate_body_to_ned
 from sitl.sensors import gps as gps_module
@@ -59,6 +61,7 @@ class HilEncoder:
         self._pair_buf = np.zeros(2 * 280, dtype=np.uint8)  # two MAVLink 2 frames at most
         self._truth_floats = np.zeros(3)  # rollspeed, pitchspeed, yawspeed
         self._truth_ints = np.zeros(11, dtype=np.int64)  # lat … zacc, in HIL_STATE_QUATERNION's order
+        self._pair_rows: ArrayTable | None = None  # the pair packer's arrays, for the truth's arrays
 
     @property
     def sensor_pending(self) -> bool:
@@ -170,12 +173,17 @@ class HilEncoder:
 
     def _pack_pair(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool, fields: int) -> int:
         pressure, altitude, temperature = self._baro
-        home = truth.home
+        if self._pair_rows is None or self._pair_rows.arrays[3] is not truth.attitude:  # new truth arrays
+            home = truth.home
+            self._pair_rows = ArrayTable(
+                [self._pair_buf, self._truth_frame.layout.table, self._sensor_frame.layout.table, truth.attitude,
+                 truth.body_rate, truth.position, truth.velocity, truth.specific_force, home.ecef, home.ned_from_ecef],
+                PAIR_LAYOUT,
+            )  # fmt: skip
         return _truth_and_sensor(
-            self._pair_buf, self._truth_frame.layout.table, self._sensor_frame.layout.table, link.seq,
-            link.srcSystem, link.srcComponent, truth_due, self.i, truth.attitude, truth.body_rate, truth.position,
-            truth.velocity, truth.specific_force, truth.wind, home.ecef, home.ned_from_ecef, gravity, truth.time_us,
-            fields, self._accel, self._gyro, self._mag, pressure, self._diff, altitude, temperature,
+            self._pair_rows.table, truth.wind, self._accel, self._gyro, self._mag, link.seq, link.srcSystem,
+            link.srcComponent, truth_due, self.i, gravity, truth.time_us, fields, pressure, self._diff, altitude,
+            temperature,
         )  # fmt: skip
 
     def _one_by_one(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool) -> bytes:
@@ -183,29 +191,40 @@ class HilEncoder:
         return truth_frame + (self.hil_sensor(link, truth.time_us) or b"")
 
 
+# `_truth_and_sensor`'s long-lived arrays (`ArrayTable` rows): the frame buffer, the two frames'
+# layouts, the truth's attitude, body rate, position, velocity and specific force, home (ECEF, rotation)
+PAIR_LAYOUT: tuple[tuple[type, int], ...] = (
+    (np.uint8, 1), (np.int64, 2), (np.int64, 2), (np.float64, 2), (np.float64, 2), (np.float64, 2), (np.float64, 2),
+    (np.float64, 2), (np.float64, 1), (np.float64, 2),
+)  # fmt: skip
+
+
 @njit
-def _truth_and_sensor(out, truth_table, sensor_table, seq, system, component, truth_due, i, attitude, body_rate,
-                      position, velocity, specific_force, wind, home_ecef, ned_from_ecef, gravity, time_us, fields,
-                      accel, gyro, mag, pressure, diff, altitude, temperature):  # fmt: skip
-    """`HilEncoder.truth_and_sensor`'s frames into `out`: HIL_STATE_QUATERNION (when due) with
-    sequence `seq`, then HIL_SENSOR (when `fields`) with the next; their total length, or −1 when
-    either refused a value (nothing is taken as sent then)."""
+def _truth_and_sensor(rows, wind, accel, gyro, mag, seq, system, component, truth_due, i, gravity, time_us, fields,
+                      pressure, diff, altitude, temperature):  # fmt: skip
+    """`HilEncoder.truth_and_sensor`'s frames into the buffer of `rows` (`PAIR_LAYOUT`):
+    HIL_STATE_QUATERNION (when due) with sequence `seq`, then HIL_SENSOR (when `fields`) with the
+    next; their total length, or −1 when either refused a value (nothing is taken as sent then)."""
+    out = view(rows, 0, uint8, 1)
     n = 0
     if truth_due:
         floats = np.empty(3)
         ints = np.empty(11, dtype=np.int64)
-        _truth_fields(i, attitude, body_rate, position, velocity, specific_force, wind, home_ecef, ned_from_ecef,
-                      gravity, floats, ints)  # fmt: skip
+        attitude = view(rows, 3, float64, 2)
+        _truth_fields(i, attitude, view(rows, 4, float64, 2), view(rows, 5, float64, 2), view(rows, 6, float64, 2),
+                      view(rows, 7, float64, 2), wind, view(rows, 8, float64, 1), view(rows, 9, float64, 2), gravity,
+                      floats, ints)  # fmt: skip
         n = wire.hil_state_quaternion_kernel(
-            out, truth_table, seq, system, component, False, time_us, attitude[i], floats[0], floats[1], floats[2],
-            ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[6], ints[7], ints[8], ints[9], ints[10],
+            out, view(rows, 1, int64, 2), seq, system, component, False, time_us, attitude[i], floats[0], floats[1],
+            floats[2], ints[0], ints[1], ints[2], ints[3], ints[4], ints[5], ints[6], ints[7], ints[8], ints[9],
+            ints[10],
         )  # fmt: skip
         if n < 0:
             return -1
         seq = (seq + 1) & 0xFF
     if fields != 0:
         m = wire.hil_sensor_kernel(
-            out[n:], sensor_table, seq, system, component, False, time_us, accel, gyro, mag, pressure, diff,
+            out[n:], view(rows, 2, int64, 2), seq, system, component, False, time_us, accel, gyro, mag, pressure, diff,
             altitude, temperature, fields, 0,
         )  # fmt: skip
         if m < 0:
