@@ -18,7 +18,7 @@ from sitl.env import EnvironmentConfig, MagneticField, Wind, atmosphere, wgs84_g
 from sitl.model import ACTUATORS, ROTOR_SPEEDS
 from sitl.model import params as P
 from sitl.model.array_table import ArrayTable
-from sitl.model.batch import PARALLEL_THRESHOLD
+from sitl.model.batch import PARALLEL_THRESHOLD, over_rows
 from sitl.model.state import State
 from sitl.sensors.base import Streams, Truth
 from sitl.sensors.suite import Readings, SensorSuite
@@ -192,10 +192,9 @@ class CompiledStep:
     @classmethod
     def of(cls, world: World) -> CompiledStep | None:
         """The plan for `world`, or None when its sensors need the Python route every step (more
-        than one IMU, baro or magnetometer, one not fitted, an IMU vibration term) or its batch
-        is split over threads."""
+        than one IMU, baro or magnetometer, one not fitted, an IMU vibration term)."""
         suite = world.sensors
-        if world.count >= PARALLEL_THRESHOLD or not (len(suite.imus) == len(suite.baros) == len(suite.mags) == 1):
+        if not (len(suite.imus) == len(suite.baros) == len(suite.mags) == 1):
             return None
         if suite.imus[0].kernel_arguments(world.last_truth) is None:
             return None
@@ -220,6 +219,7 @@ class CompiledStep:
             table = world_kernel.table(core, imu_in, baro_in, mag_in)
             self.kinds[kind] = (core[0].shape, *sim.command_limits(kind), table)
         self.calm = sim.environment_arrays(None, None)  # still air at the reference density
+        self.threaded = world.count >= PARALLEL_THRESHOLD
         # what a sensor that is not due is handed (never read): one specialisation of the kernel
         self.idle = (self.imu.output(), self.baro.output(), self.mag.output())
 
@@ -262,10 +262,12 @@ class CompiledStep:
             due |= world_kernel.MAG
             mag_out = mag.output()
         wind_array, rho = self.calm if wind is None and density is None else sim.environment_arrays(wind, density)
-        refused = world_kernel.world_step(
-            commands, wind_array, rho, imu_out, baro_out, mag_out, table.table, due, low, high, kind, self.dt,
-            self.substeps, self.method, t * 1e-6, self.home_altitude,
-        )  # fmt: skip
+        args = (commands, wind_array, rho, imu_out, baro_out, mag_out, table.table, due, low, high, kind, self.dt,
+                self.substeps, self.method, t * 1e-6, self.home_altitude)  # fmt: skip
+        if self.threaded:  # one pool task per CPU thread for the whole step
+            refused = sum(over_rows(world_kernel.world_rows, world.count, *args))
+        else:
+            refused = world_kernel.world_step(*args)
         sim.commit(commands, kind, refused)
         truth = world.last_truth = world.truth()
         world.readings = world.sensors.collect(

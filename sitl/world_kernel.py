@@ -3,8 +3,9 @@ magnetometer samples that are due, over N vehicles' arrays.
 
 `World.step` decides in Python what is due (the sensors' schedules, a magnetic-field refresh, the
 wind) and, for the usual world (one IMU without a vibration term, one barometer, one
-magnetometer, fewer vehicles than the core splits over threads), hands the arithmetic to
-`world_step`; anything else takes the Python route, sensor by sensor. Both routes call the same
+magnetometer), hands the arithmetic to `world_step` (`world_rows` once per CPU thread for a
+batch the core splits, so the pool is handed one task per step, not one per kernel); anything
+else takes the Python route, sensor by sensor. Both routes call the same
 row kernels in the same order, and each sensor draws only from its own streams, so they give the
 same bits (tests compare them).
 
@@ -22,8 +23,8 @@ from typing import Any
 import numpy as np
 from numba import boolean, float64, uint64
 
-from sitl.model.array_table import ArrayTable, view
-from sitl.model.integrators import accept_commands, step_batch
+from sitl.model.array_table import ArrayTable, contiguous_view, view
+from sitl.model.integrators import accept_rows, step_batch
 from sitl.model.jit import njit
 from sitl.sensors import barometer, imu, magnetometer
 
@@ -32,16 +33,16 @@ BARO = 2
 MAG = 4
 
 # the table's rows, in `table`'s order, with the dtype and dimensions the kernel reads them as
-LAYOUT: tuple[tuple[type, int], ...] = (
-    (np.float64, 2), (np.float64, 2), (np.bool_, 1), (np.float64, 2), (np.float64, 3), (np.float64, 3),
-    (np.float64, 2),  # the core: held commands, state, landed, vehicle and rotor params, work, outputs
-    (np.float64, 2), (np.float64, 2), (np.float64, 2), (np.float64, 3), (np.float64, 3), (np.float64, 2),
-    (np.float64, 4), (np.uint64, 3),  # the IMU: specific force, body rate, vibration, turn-on, bias, coef,
-    # matrix, noise
-    (np.float64, 2), (np.float64, 2), (np.float64, 1), (np.float64, 2), (np.float64, 1),
-    (np.uint64, 3),  # the baro: position, rotor speed, ground, drift, coef, noise
-    (np.float64, 2), (np.float64, 2), (np.float64, 2), (np.float64, 1),
-    (np.uint64, 3),  # the magnetometer: attitude, field, bias, coef, noise
+LAYOUT: tuple[tuple[Any, ...], ...] = (
+    (np.float64, 2, "C"), (np.float64, 2, "C"), (np.bool_, 1, "C"), (np.float64, 2, "C"), (np.float64, 3, "C"),
+    (np.float64, 3, "C"), (np.float64, 2, "C"),  # the core: held commands, state, landed, params, work, outputs
+    (np.float64, 2), (np.float64, 2), (np.float64, 2, "C"), (np.float64, 3, "C"), (np.float64, 3, "C"),
+    (np.float64, 2, "C"), (np.float64, 4, "C"), (np.uint64, 3, "C"),  # the IMU: specific force, body rate,
+    # vibration, turn-on bias, bias, coefficients, matrix, noise
+    (np.float64, 2), (np.float64, 2), (np.float64, 1), (np.float64, 2, "C"), (np.float64, 1, "C"),
+    (np.uint64, 3, "C"),  # the baro: position, rotor speed, ground, drift, coefficients, noise
+    (np.float64, 2), (np.float64, 2), (np.float64, 2, "C"), (np.float64, 1, "C"),
+    (np.uint64, 3, "C"),  # the magnetometer: attitude, field, bias, coefficients, noise
 )  # fmt: skip
 MAG_FIELD = 22  # the row a magnetic-field lookup replaces
 
@@ -59,27 +60,41 @@ def table(
 
 
 @njit
+def world_rows(commands, wind, density, imu_out, baro_out, mag_out, rows, due, low, high, kind, dt, substeps, method,
+               time_s, home_altitude, start, stop):  # fmt: skip
+    """For vehicles start…stop−1: accept `commands` into the held rows (`accept_rows`: a
+    non-finite row keeps the last), advance the core (`step_batch`), then take the samples whose
+    bit is set in `due` (IMU, BARO, MAG) into their `*_out` arrays; `rows` is `table`'s (`LAYOUT`:
+    its C-contiguous rows are read as such). Returns how many of the command rows were refused."""
+    c, a = contiguous_view, view
+    held = c(rows, 0, float64, 2)
+    refused = accept_rows(commands, held, low, high, start, stop)
+    step_batch(
+        c(rows, 1, float64, 2), c(rows, 2, boolean, 1), held, kind, wind, density, c(rows, 3, float64, 2),
+        c(rows, 4, float64, 3), dt, substeps, method, c(rows, 5, float64, 3), c(rows, 6, float64, 2), start, stop,
+    )  # fmt: skip
+    if due & IMU:
+        imu.measure_rows(
+            a(rows, 7, float64, 2), a(rows, 8, float64, 2), c(rows, 9, float64, 2), c(rows, 10, float64, 3),
+            c(rows, 11, float64, 3), c(rows, 12, float64, 2), c(rows, 13, float64, 4), c(rows, 14, uint64, 3), imu_out,
+            start, stop,
+        )  # fmt: skip
+    if due & BARO:
+        barometer.measure_rows(
+            a(rows, 15, float64, 2), a(rows, 16, float64, 2), a(rows, 17, float64, 1), home_altitude, time_s,
+            c(rows, 18, float64, 2), c(rows, 19, float64, 1), c(rows, 20, uint64, 3), baro_out, start, stop,
+        )  # fmt: skip
+    if due & MAG:
+        magnetometer.measure_rows(
+            a(rows, 21, float64, 2), a(rows, MAG_FIELD, float64, 2), c(rows, 23, float64, 2), c(rows, 24, float64, 1),
+            c(rows, 25, uint64, 3), mag_out, start, stop,
+        )  # fmt: skip
+    return refused
+
+
+@njit
 def world_step(commands, wind, density, imu_out, baro_out, mag_out, rows, due, low, high, kind, dt, substeps, method,
                time_s, home_altitude):  # fmt: skip
-    """Accept `commands` into the held row (`accept_commands`: a non-finite row keeps the last),
-    advance the core (`step_batch`), then take the samples whose bit is set in `due` (IMU, BARO,
-    MAG) into their `*_out` arrays; `rows` is `table`'s. Returns how many command rows were refused."""
-    held, state = view(rows, 0, float64, 2), view(rows, 1, float64, 2)
-    refused = accept_commands(commands, held, low, high)
-    n = state.shape[0]
-    step_batch(state, view(rows, 2, boolean, 1), held, kind, wind, density, view(rows, 3, float64, 2),
-               view(rows, 4, float64, 3), dt, substeps, method, view(rows, 5, float64, 3), view(rows, 6, float64, 2),
-               0, n)  # fmt: skip
-    if due & IMU:
-        imu.measure_rows(view(rows, 7, float64, 2), view(rows, 8, float64, 2), view(rows, 9, float64, 2),
-                         view(rows, 10, float64, 3), view(rows, 11, float64, 3), view(rows, 12, float64, 2),
-                         view(rows, 13, float64, 4), view(rows, 14, uint64, 3), imu_out, 0, n)  # fmt: skip
-    if due & BARO:
-        barometer.measure_rows(view(rows, 15, float64, 2), view(rows, 16, float64, 2), view(rows, 17, float64, 1),
-                               home_altitude, time_s, view(rows, 18, float64, 2), view(rows, 19, float64, 1),
-                               view(rows, 20, uint64, 3), baro_out, 0, n)  # fmt: skip
-    if due & MAG:
-        magnetometer.measure_rows(view(rows, 21, float64, 2), view(rows, MAG_FIELD, float64, 2),
-                                  view(rows, 23, float64, 2), view(rows, 24, float64, 1), view(rows, 25, uint64, 3),
-                                  mag_out, 0, n)  # fmt: skip
-    return refused
+    """`world_rows` over every vehicle, in one call (the few-vehicle path, without row bounds)."""
+    return world_rows(commands, wind, density, imu_out, baro_out, mag_out, rows, due, low, high, kind, dt, substeps,
+                      method, time_s, home_altitude, 0, commands.shape[0])  # fmt: skip

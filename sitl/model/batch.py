@@ -66,22 +66,22 @@ def run_batch(
     )  # fmt: skip
 
 
-def over_rows(kernel: Callable[..., Any], n: int, *args: Any) -> None:
+def over_rows(kernel: Callable[..., Any], n: int, *args: Any) -> list[Any]:
     """`kernel(*args, start, stop)` over the rows 0…n−1: one call below PARALLEL_THRESHOLD rows,
     else one slice per CPU thread (the kernels release the GIL), the calling thread taking the
     last slice itself rather than waiting idle for the pool. Every row's result is its own,
-    however the rows are split: the core's step and the sensors' kernels share this."""
+    however the rows are split: the core's step and the sensors' kernels share this. Returns
+    each call's result, in row order."""
     if n < PARALLEL_THRESHOLD or _CPUS == 1:
-        kernel(*args, 0, n)
-        return
+        return [kernel(*args, 0, n)]
     bounds = _slices(n)
     pool = _executor()
     futures = [pool.submit(kernel, *args, a, b) for a, b in bounds[:-1]]
     try:
-        kernel(*args, *bounds[-1])
+        last = kernel(*args, *bounds[-1])
     finally:
-        for f in futures:
-            f.result()
+        results = [f.result() for f in futures]
+    return [*results, last]
 
 
 @functools.cache

@@ -169,8 +169,14 @@ def accept_commands(new, held, lo, hi):
 
     Returns how many rows were refused (a NaN or inf anywhere in the row).
     """
+    return accept_rows(new, held, lo, hi, 0, new.shape[0])
+
+
+@njit
+def accept_rows(new, held, lo, hi, start, stop):
+    """`accept_commands` for rows start…stop−1 (a batch split over threads)."""
     refused = 0
-    for i in range(new.shape[0]):
+    for i in range(start, stop):
         finite = True
         for c in range(new.shape[1]):
             if not np.isfinite(new[i, c]):

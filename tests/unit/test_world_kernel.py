@@ -49,19 +49,21 @@ def _fly(compiled: bool, count: int, steps: int, **world: Any) -> tuple[list[np.
     return values, dict(w.sim.rejections.counts)
 
 
-@pytest.mark.parametrize("count", [1, 3])
+@pytest.mark.parametrize("count", [1, 3, 300])  # 300: the batch split over the CPU threads
 def test_the_compiled_step_gives_the_python_routes_bits(count: int, monkeypatch: pytest.MonkeyPatch) -> None:
     calls = []
-    kernel = world_kernel.world_step
-    monkeypatch.setattr(world_kernel, "world_step", lambda *a: calls.append(1) or kernel(*a))
+    for name in ("world_step", "world_rows"):
+        kernel = getattr(world_kernel, name)
+        monkeypatch.setattr(world_kernel, name, lambda *a, k=kernel: calls.append(1) or k(*a))
     env = EnvironmentConfig(wind=WindConfig(velocity=(3.0, -1.0, 0.0), turbulence_w20=4.0))
-    compiled, refused = _fly(True, count, 1200, environment=env)
+    steps = 1200 if count < 300 else 800
+    compiled, refused = _fly(True, count, steps, environment=env)
     taken = len(calls)
-    python, refused_python = _fly(False, count, 1200, environment=env)
+    python, refused_python = _fly(False, count, steps, environment=env)
     assert len(calls) == taken  # the Python route never calls the kernel
     # most steps take the kernel: not the converted commands (1 in 11), the field lookups (1 s),
     # the step after the outside reset
-    assert taken > 1200 * 0.85
+    assert taken >= steps * 0.85  # (a split batch: one call per CPU thread)
     assert refused == refused_python and sum(refused.values()) == 1
     assert len(compiled) == len(python)
     for a, b in zip(compiled, python, strict=True):
