@@ -137,11 +137,14 @@ class Simulation:
             raise CommandError("give exactly one of actuators= or rotor_speeds=")
         if actuators is not None:
             kind, held = ACTUATORS, self._actuators
-            self._accept(actuators, held, "actuator", *ACTUATOR_LIMITS)
+            self._accept(actuators, held, "actuator", ACTUATOR_LIMITS[0], ACTUATOR_LIMITS[1])
         else:
             kind, held = ROTOR_SPEEDS, self._speeds
-            self._accept(rotor_speeds, held, "rotor speed", *ROTOR_SPEED_LIMITS)
-        wind_arr, rho = self.environment_arrays(wind, air_density)
+            self._accept(rotor_speeds, held, "rotor speed", ROTOR_SPEED_LIMITS[0], ROTOR_SPEED_LIMITS[1])
+        if wind is None and air_density is None:
+            wind_arr, rho = self._zero_wind, self._reference_density
+        else:
+            wind_arr, rho = self.environment_arrays(wind, air_density)
         run_batch(
             self.state.array,
             self.state.landed,
