@@ -131,6 +131,11 @@ class World:
         return self.sim.time_us
 
     @property
+    def compiled_steps(self) -> int:
+        """Steps since the plan was made (a reset) that took the one compiled call (`sitl.world_kernel`)."""
+        return 0 if self._plan is None else self._plan.steps
+
+    @property
     def state(self) -> State:
         return self.sim.state
 
@@ -196,12 +201,12 @@ class CompiledStep:
         suite = world.sensors
         if not (len(suite.imus) == len(suite.baros) == len(suite.mags) == 1):
             return None
-        if suite.imus[0].kernel_arguments(world.last_truth) is None:
+        if suite.imus[0].kernel_arguments(world.truth()) is None:
             return None
         return cls(world)
 
     def __init__(self, world: World) -> None:
-        sim, suite, truth = world.sim, world.sensors, world.last_truth
+        sim, suite, truth = world.sim, world.sensors, world.truth()  # the truth of the current state arrays
         self.state = sim.state
         self.imu, self.baro, self.mag = suite.imus[0], suite.baros[0], suite.mags[0]
         imu_in = self.imu.kernel_arguments(truth)
@@ -220,13 +225,15 @@ class CompiledStep:
             self.kinds[kind] = (core[0].shape, *sim.command_limits(kind), table)
         self.calm = sim.environment_arrays(None, None)  # still air at the reference density
         self.threaded = world.count >= PARALLEL_THRESHOLD
+        self.steps = 0  # steps taken by the kernel
         # what a sensor that is not due is handed (never read): one specialisation of the kernel
         self.idle = (self.imu.output(), self.baro.output(), self.mag.output())
 
     def step(self, world: World, actuators: Any, rotor_speeds: Any, wind: Any, density: Any) -> bool:
         """Take `World.step`'s step in one kernel call; False (nothing done) when this step needs
-        the Python route: a command that is not a float64 array of the held shape (the route that
-        converts it or says what is wrong), a magnetic-field lookup due, a reset world."""
+        the Python route: a command that is not a float64 array of the held shape, or (C,) for one
+        vehicle (the route that converts it or says what is wrong), a magnetic-field lookup due,
+        a reset world."""
         sim = world.sim
         if rotor_speeds is None:
             kind, commands = ACTUATORS, actuators
@@ -235,8 +242,12 @@ class CompiledStep:
         else:
             return False
         shape, low, high, table = self.kinds[kind]
-        if type(commands) is not np.ndarray or commands.dtype != np.float64 or commands.shape != shape:
+        if type(commands) is not np.ndarray or commands.dtype != np.float64:
             return False
+        if commands.shape != shape:
+            if not (shape[0] == 1 and commands.shape == shape[1:]):
+                return False
+            commands = commands[None, :]  # one vehicle's (C,) command: as `Simulation.step` takes it
         if sim.state is not self.state:  # reset from outside the world: the arrays are new
             world._plan = CompiledStep.of(world)
             return False
@@ -269,6 +280,7 @@ class CompiledStep:
         else:
             refused = world_kernel.world_step(*args)
         sim.commit(commands, kind, refused)
+        self.steps += 1
         truth = world.last_truth = world.truth()
         world.readings = world.sensors.collect(
             truth,

@@ -7,7 +7,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sitl import world_kernel
 from sitl.env import EnvironmentConfig
 from sitl.env.wind import WindConfig
 from sitl.world import World
@@ -27,7 +26,7 @@ def _values(world: World) -> list[np.ndarray]:
     return out
 
 
-def _fly(compiled: bool, count: int, steps: int, **world: Any) -> tuple[list[np.ndarray], dict[str, int]]:
+def _fly(compiled: bool, count: int, steps: int, **world: Any) -> tuple[list[np.ndarray], dict[str, int], int]:
     w = World("iris", count, seed=list(range(7, 7 + count)), **world)
     w.compiled = compiled
     w.reset(position=[0.0, 0.0, -10.0], rotor_speed=w.vehicle.hover_speeds())
@@ -41,42 +40,38 @@ def _fly(compiled: bool, count: int, steps: int, **world: Any) -> tuple[list[np.
             w.step(actuators=commands.tolist())  # not a float64 array: the converting route
         elif 400 <= k < 450:
             w.step(rotor_speeds=np.tile(w.vehicle.hover_speeds(), (count, 1)) * 0.99)
+        elif k % 5 == 0:
+            w.step(actuators=commands[0] if count == 1 else np.asfortranarray(commands))  # (C,) for one; F order
         else:
             w.step(actuators=commands)
-        if k == 700:
-            w.sim.reset(position=[1.0, 2.0, -5.0])  # new state arrays behind the world's back
+        if k == 250:  # new state arrays behind the world's back (and the clock at 0: the sensors
+            w.sim.reset(position=[1.0, 2.0, -5.0])  # sample again 1 s later, from k = 500)
         values += _values(w)
-    return values, dict(w.sim.rejections.counts)
+    return values, dict(w.sim.rejections.counts), w.compiled_steps
 
 
 @pytest.mark.parametrize("count", [1, 3, 300])  # 300: the batch split over the CPU threads
-def test_the_compiled_step_gives_the_python_routes_bits(count: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    calls = []
-    for name in ("world_step", "world_rows"):
-        kernel = getattr(world_kernel, name)
-        monkeypatch.setattr(world_kernel, name, lambda *a, k=kernel: calls.append(1) or k(*a))
+def test_the_compiled_step_gives_the_python_routes_bits(count: int) -> None:
     env = EnvironmentConfig(wind=WindConfig(velocity=(3.0, -1.0, 0.0), turbulence_w20=4.0))
     steps = 1200 if count < 300 else 800
-    compiled, refused = _fly(True, count, steps, environment=env)
-    taken = len(calls)
-    python, refused_python = _fly(False, count, steps, environment=env)
-    assert len(calls) == taken  # the Python route never calls the kernel
+    compiled, refused, taken = _fly(True, count, steps, environment=env)
+    python, refused_python, none = _fly(False, count, steps, environment=env)
+    assert none == 0
     # most steps take the kernel: not the converted commands (1 in 11), the field lookups (1 s),
-    # the step after the outside reset
-    assert taken >= steps * 0.85  # (a split batch: one call per CPU thread)
+    # the step after the outside reset (counted since it)
+    assert taken >= (steps - 250) * 0.85
     assert refused == refused_python and sum(refused.values()) == 1
     assert len(compiled) == len(python)
     for a, b in zip(compiled, python, strict=True):
         np.testing.assert_array_equal(a, b)
 
 
-def test_a_world_the_kernel_cannot_take_uses_the_python_route(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(world_kernel, "world_step", lambda *a: pytest.fail("the kernel was called"))
+def test_a_world_the_kernel_cannot_take_uses_the_python_route() -> None:
     two_imus = World("iris", overrides={"sensors": {"imu": {"instances": 2}}})
     vibrating = World("iris", overrides={"sensors": {"imu": {"vibration_accel": 0.5}}})
     no_mag = World("iris", overrides={"sensors": {"mag": {"enabled": False}}})
     for w in (two_imus, vibrating, no_mag):
         for _ in range(5):
             w.step(actuators=w.vehicle.hover_commands()[None, :])
-        assert w.time_us == 5 * w.sim.dt_us
+        assert w.time_us == 5 * w.sim.dt_us and w.compiled_steps == 0
     assert len(two_imus.readings.imu) == 2 and two_imus.readings.imu[1] is not None
