@@ -61,6 +61,8 @@ class HilEncoder:
         self._pair_buf = np.zeros(2 * 280, dtype=np.uint8)  # two MAVLink 2 frames at most
         self._truth_floats = np.zeros(3)  # rollspeed, pitchspeed, yawspeed
         self._truth_ints = np.zeros(11, dtype=np.int64)  # lat … zacc, in HIL_STATE_QUATERNION's order
+        self._gps_fields = np.zeros(13, dtype=np.int64)  # HIL_GPS's values, `gps.wire_fields`' order
+        self._gps_buf = np.zeros(280, dtype=np.uint8)  # one MAVLink 2 frame at most
         self._pair_rows: ArrayTable | None = None  # the pair packer's arrays, for the truth's arrays
 
     @property
@@ -113,9 +115,23 @@ class HilEncoder:
         )
 
     def hil_gps(self, link: mavlink.MAVLink) -> bytes | None:
+        """HIL_GPS of the GPS sample taken since the last one; None if none was. One kernel call
+        (`_hil_gps_frame`) unless the link signs or a value is not finite (then pymavlink's
+        field conversion, `gps.to_mavlink_fields`, which is the definition, and its refusal)."""
         sample, self._gps = self._gps, None
         if sample is None:
             return None
+        if not link.signing.sign_outgoing:
+            seq = link.seq
+            n = _hil_gps_frame(
+                self._gps_buf, self._gps_frame.layout.table, seq, link.srcSystem, link.srcComponent, sample.time_us,
+                sample.instance, self.i, sample.fix_type, sample.lat_deg, sample.lon_deg, sample.alt_msl_m,
+                sample.eph_m, sample.epv_m, sample.ground_speed, sample.velocity_ned, sample.course_deg,
+                sample.satellites, self._gps_fields,
+            )  # fmt: skip
+            if n > 0:
+                link.seq = (seq + 1) & 0xFF
+                return self._gps_buf[:n].tobytes()
         return self._gps_frame.pack(link, **gps_module.to_mavlink_fields(sample, self.i))
 
     def distance_sensor(self, time_us: int) -> mavlink.MAVLink_distance_sensor_message | None:
@@ -231,6 +247,19 @@ def _truth_and_sensor(rows, wind, accel, gyro, mag, seq, system, component, trut
             return -1
         n += m
     return n
+
+
+@njit
+def _hil_gps_frame(out, table, seq, system, component, time_us, instance, i, fix_type, lat, lon, alt, eph, epv, speed,
+                   velocity, course, satellites, fields):  # fmt: skip
+    """HIL_GPS of vehicle i of a GPS sample into `out` (unsigned): its length, or 0 when a value
+    is not finite and −1 when the packer refused one (the caller takes the Python path then)."""
+    if not gps_module.wire_fields(fix_type, lat, lon, alt, eph, epv, speed, velocity, course, satellites, i, fields):
+        return 0
+    f = fields
+    n = wire.hil_gps_kernel(out, table, seq, system, component, False, time_us, f[0], f[1], f[2], f[3], f[4], f[5],
+                            f[6], f[7], f[8], f[9], f[10], f[11], instance, f[12])  # fmt: skip
+    return n if n > 0 else -1
 
 
 @njit

@@ -277,7 +277,7 @@ def hil_sensor_kernel(out: Any, table: Any, seq: int, system: int, component: in
 
 
 @njit
-def _hil_gps(out: Any, table: Any, seq: int, system: int, component: int, signed: bool,
+def hil_gps_kernel(out: Any, table: Any, seq: int, system: int, component: int, signed: bool,
              time_usec: int, fix_type: int, lat: int, lon: int, alt: int, eph: int, epv: int, vel: int, vn: int,
              ve: int, vd: int, cog: int, satellites_visible: int, id_: int, yaw: int) -> int:  # fmt: skip
     b = HEADER_V2
@@ -501,14 +501,14 @@ class HilGpsFrame(FramePacker):
 
     def __init__(self, message_class: type = mavlink.MAVLink_hil_gps_message) -> None:
         super().__init__(message_class)
-        self._warm(_hil_gps, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+        self._warm(hil_gps_kernel, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 
     def pack(self, link: mavlink.MAVLink, time_usec: int, fix_type: int, lat: int, lon: int, alt: int, eph: int,
              epv: int, vel: int, vn: int, ve: int, vd: int, cog: int, satellites_visible: int, id: int = 0,
              yaw: int = 0) -> bytes:  # fmt: skip
         seq = link.seq
         signed = link.signing.sign_outgoing
-        n = _hil_gps(self._buf, self._table, seq, link.srcSystem, link.srcComponent, signed,
+        n = hil_gps_kernel(self._buf, self._table, seq, link.srcSystem, link.srcComponent, signed,
                      time_usec, fix_type, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, satellites_visible, id,
                      yaw)  # fmt: skip
         if n < 0 or signed:
@@ -817,6 +817,7 @@ __all__ = [
     "HilStateQuaternionFrame",
     "Layout",
     "LocalPositionNedFrame",
+    "hil_gps_kernel",
     "hil_sensor_kernel",
     "hil_state_quaternion_kernel",
     "layout",

@@ -471,6 +471,37 @@ def _solve(
             held[i, 9], held[i, 10] = speed[i], course[i]
 
 
+@njit
+def wire_fields(fix_type, lat, lon, alt, eph, epv, speed, velocity, course, satellites, i, out):
+    """`to_mavlink_fields` compiled (the link's per-sample path; the Python function stays the
+    definition and the tests compare them): vehicle i's HIL_GPS values but `time_usec` and `id`,
+    in its field order (fix_type, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, satellites, yaw),
+    into the int64 `out`, from a `Sample`'s arrays in that order. False, nothing meaningful
+    written, when lat/lon/alt or the velocity is not finite: the Python function raises then."""
+    if not (np.isfinite(lat[i]) and np.isfinite(lon[i]) and np.isfinite(alt[i])):
+        return False
+    for j in range(3):
+        if not np.isfinite(velocity[i, j]):
+            return False
+    out[0] = fix_type[i]
+    out[1], out[2], out[3] = round(lat[i] * 1e7), round(lon[i] * 1e7), round(alt[i] * 1e3)
+    out[4], out[5], out[6] = _wire_uint16(eph[i], 100.0), _wire_uint16(epv[i], 100.0), _wire_uint16(speed[i], 100.0)
+    for j in range(3):
+        out[7 + j] = max(-32768, min(32767, round(velocity[i, j] * 100.0)))
+    out[10] = UINT16_MAX if not np.isfinite(course[i]) else round(course[i] * 100.0) % 36000
+    out[11] = min(satellites[i], UINT8_MAX - 1)
+    out[12] = 0
+    return True
+
+
+@njit
+def _wire_uint16(value, scale):
+    """`_uint16` compiled."""
+    if not np.isfinite(value):
+        return UINT16_MAX
+    return min(round(value * scale), UINT16_MAX - 1)
+
+
 def _uint16(value: float, scale: float) -> int:
     """A non-negative reading in wire units, UINT16_MAX when unknown or not representable."""
     if not np.isfinite(value):

@@ -20,6 +20,7 @@ from sitl.link.mavlink import Encoder
 from sitl.link.signing import key_from_passphrase, sign_outgoing
 from sitl.model.rigid_body import rotate_body_to_ned
 from sitl.sensors import gps as gps_module
+from sitl.sensors.suite import Readings
 from sitl.world import World
 
 
@@ -121,3 +122,46 @@ def test_truth_and_sensor_is_the_two_frames_one_by_one(signed: bool) -> None:
         assert frames == expected
         assert fast.seq == twin.seq and not hil.sensor_pending
     assert kinds == {(True, True), (True, False), (False, True), (False, False)}
+
+
+def _random_gps_sample(rng: np.random.Generator, n: int) -> gps_module.Sample:
+    """A GPS sample of n vehicles with values at and past every wire limit (NaN course, inf eph,
+    speeds past UINT16_MAX cm/s, velocities past INT16 cm/s, satellites past 254, .5 roundings)."""
+    pick = rng.integers(0, 4, n)
+    big = np.where(pick == 0, np.inf, np.where(pick == 1, 700.0, rng.uniform(0, 5, n)))
+    return gps_module.Sample(
+        time_us=int(rng.integers(0, 2**40)),
+        measured_at_us=0,
+        instance=int(rng.integers(0, 3)),
+        lat_deg=rng.uniform(-90, 90, n),
+        lon_deg=rng.uniform(-180, 180, n),
+        alt_msl_m=rng.choice([0.0005, -0.0015, 1e3], n) + rng.uniform(-500, 9000, n) * (pick > 1),
+        position_ned=rng.normal(0, 10, (n, 3)),
+        velocity_ned=rng.choice([0.005, -0.015, 400.0, -400.0], (n, 3)) * rng.integers(0, 2, (n, 3)),
+        ground_speed=np.where(pick == 3, 655.5, big),
+        course_deg=np.where(pick == 0, np.nan, rng.uniform(-10, 370, n)),
+        eph_m=big,
+        epv_m=np.where(pick == 2, np.inf, rng.uniform(0, 20, n)),
+        satellites=rng.integers(0, 300, n),
+        fix_type=rng.integers(0, 7, n),
+    )
+
+
+def test_the_compiled_hil_gps_equals_pymavlink_for_values_at_every_limit() -> None:
+    rng = np.random.default_rng(5)
+    fast, reference = Encoder(1, 51).mav, Encoder(1, 51)
+    for _ in range(300):
+        sample = _random_gps_sample(rng, 3)
+        for i in range(3):
+            hil = HilEncoder(i)
+            hil.absorb(Readings([None], [None], [None], gps=sample))
+            expected = reference.pack(mavlink.MAVLink_hil_gps_message(**gps_module.to_mavlink_fields(sample, i)))
+            assert hil.hil_gps(fast) == expected
+    assert fast.seq == reference.mav.seq
+    sample = _random_gps_sample(rng, 1)
+    sample.velocity_ned[0, 1] = np.nan  # the kernel declines; pymavlink's conversion refuses as before
+    hil = HilEncoder(0)
+    hil.absorb(Readings([None], [None], [None], gps=sample))
+    with pytest.raises(ValueError, match="NaN"):
+        hil.hil_gps(fast)
+    assert fast.seq == reference.mav.seq  # nothing was taken as sent
