@@ -6,7 +6,7 @@ and, opt-in, the rotors' pressure disturbance.
     Δp_rotor = f (propwash + ground effect · e^(−h_agl/h_ge)),  f = mean Ω² / Ω_hover² (thrust share)
     pressure altitude = ISA inverse of the measured pressure;  T = T_ISA(h) + offset + ΔT(t) + noise
 
-- b: Gauss–Markov drift (`GaussMarkov`'s coefficients), the sensor's slow wander at constant
+- b: Gauss–Markov drift (`gauss_markov_coefficients`), the sensor's slow wander at constant
   temperature.
 - k_T: the residual temperature coefficient of the compensated pressure. The BMP388 data sheet
   gives ±0.75 Pa/K (offset temperature coefficient); the MS5611 data sheet gives only its error

@@ -22,7 +22,6 @@ from typing import Any
 import numpy as np
 
 from sitl.env.geodesy import Home
-from sitl.model.jit import njit
 from sitl.sensors.pcg64 import fill_standard_normal, streams_state
 
 
@@ -152,8 +151,14 @@ def block_length(count: int, width: int) -> int:
 
 
 def gauss_markov_coefficients(random_walk: Any, tau_s: float, dt_s: float) -> tuple[float, np.ndarray]:
-    """(φ, noise gain) of `GaussMarkov` for a step of dt_s: φ = e^(−dt/τ), gain =
-    σ_rw √(τ/2 · (1 − φ²)); τ = inf gives the random walk φ = 1, gain = σ_rw √dt."""
+    """(φ, noise gain) of a first-order Gauss–Markov bias discretized exactly (Gazebo's IMU plugin
+    form) for a step of dt_s:
+
+        b ← φ b + σ_rw √(τ/2 · (1 − φ²)) · N(0, 1),   φ = e^(−dt/τ)
+
+    σ_rw is the random-walk density (unit/√s): for dt ≪ τ the bias random-walks with variance
+    σ_rw² t; its steady-state standard deviation is σ_rw √(τ/2). τ = inf gives the random walk
+    φ = 1, gain = σ_rw √dt. The sensors' kernels advance their terms with these."""
     if np.isinf(tau_s):
         phi, scale = 1.0, float(np.sqrt(dt_s))
     else:
@@ -212,54 +217,6 @@ class Sensor:
         self.count = count
         self.instance = instance
         self.schedule = Schedule(config.rate_hz)
-
-
-class GaussMarkov:
-    """A first-order Gauss–Markov bias, discretized exactly (Gazebo's IMU plugin form):
-
-        b ← φ b + σ_rw √(τ/2 · (1 − φ²)) · N(0, 1),   φ = e^(−dt/τ)
-
-    σ_rw is the random-walk density (unit/√s): for dt ≪ τ the bias random-walks with variance
-    σ_rw² t; its steady-state standard deviation is σ_rw √(τ/2). τ = inf gives a pure random walk.
-    """
-
-    def __init__(
-        self, stream: NormalStream, random_walk: float | np.ndarray, tau_s: float, initial: np.ndarray | None = None
-    ) -> None:
-        self.stream = stream
-        self.random_walk = np.asarray(random_walk, dtype=float)
-        self.tau_s = float(tau_s)
-        n = stream.count
-        self.value = np.zeros((n, stream.width)) if initial is None else np.array(initial, dtype=float)
-        self._dt = -1.0  # φ and the noise gain, recomputed only when the sample period changes
-        self._phi = 0.0
-        self._gain = np.zeros(())
-
-    def coefficients(self, dt_s: float) -> tuple[float, np.ndarray]:
-        """(φ, noise gain per channel) for a step of dt_s, recomputed only when dt_s changes."""
-        if dt_s != self._dt:
-            self._dt = dt_s
-            self._phi, gain = gauss_markov_coefficients(self.random_walk, self.tau_s, dt_s)
-            self._gain = np.ascontiguousarray(np.broadcast_to(gain, (self.stream.width,)))
-        return self._phi, self._gain
-
-    def advance(self, dt_s: float) -> np.ndarray:
-        """The next value (a new array: one kept from before stays as it was)."""
-        phi, gain = self.coefficients(dt_s)
-        stream = self.stream
-        k = stream.take()
-        value = np.empty_like(self.value)
-        _gauss_markov_step(self.value, phi, gain, stream.buffer, k, value)
-        self.value = value
-        return value
-
-
-@njit
-def _gauss_markov_step(value, phi, gain, noise, k, out):
-    """out = φ value + gain · noise[:, k, :], (N, width): `GaussMarkov.advance`'s arithmetic."""
-    for i in range(value.shape[0]):
-        for j in range(value.shape[1]):
-            out[i, j] = phi * value[i, j] + gain[j] * noise[i, k, j]
 
 
 def vehicle_mask(mask: np.ndarray | None, count: int) -> np.ndarray:

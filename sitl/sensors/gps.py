@@ -25,7 +25,7 @@ Model, per vehicle and axis (NED), at each sample time t (rate `rate_hz` of sim 
   - d, the **atmosphere/orbit** term: first-order Gauss–Markov, stationary σ_d (`drift_xy_m`,
     `drift_z_m`), correlation time `drift_tau_s` (hours: ionospheric and tropospheric delay,
     broadcast orbit and clock errors change with the sky, not with the flight).
-  Each Gauss–Markov term is discretized exactly (the shared `GaussMarkov`):
+  Each Gauss–Markov term is discretized exactly (`gauss_markov_coefficients`):
 
       x ← e^(−dt/τ) x + σ √(1 − e^(−2dt/τ)) N(0, 1)
 
@@ -72,7 +72,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl.config import Section
 from sitl.env.geodesy import ned_point_to_geodetic
 from sitl.model.jit import njit
-from sitl.sensors.base import GaussMarkov, Sensor, Streams, Truth, preset_figures, vehicle_mask
+from sitl.sensors.base import NoiseBank, Sensor, Streams, Truth, gauss_markov_coefficients, preset_figures, vehicle_mask
+from sitl.sensors.pcg64 import standard_normal
 
 FIX_3D = mavlink.GPS_FIX_TYPE_3D_FIX
 NO_FIX = mavlink.GPS_FIX_TYPE_NO_FIX
@@ -252,13 +253,14 @@ class Gps(Sensor):
         self._step_us = step_us if step_us and self.schedule.period_us else None
         self._next_push_us = -(2**62)  # the first truth is always kept
         self._white_sigma = np.array([c.noise_xy_m, c.noise_xy_m, c.noise_z_m])
+        # the solution's constants: satellites in view nominally, the course's speed floor, eph, epv
+        self._nominal = (c.satellites, max(c.course_min_speed_mps, 1e-9), c.eph_m, c.epv_m)
         self._velocity_sigma = np.array([c.velocity_noise_xy_mps, c.velocity_noise_xy_mps, c.velocity_noise_z_mps])
-        self._white = streams.normal(self.name, instance, "position", 3)
-        self._velocity_noise = streams.normal(self.name, instance, "velocity", 3)
-        self._bias = self._gauss_markov(streams, "bias", np.array([c.bias_xy_m, c.bias_xy_m, c.bias_z_m]), c.bias_tau_s)
-        self._drift = self._gauss_markov(
-            streams, "drift", np.array([c.drift_xy_m, c.drift_xy_m, c.drift_z_m]), c.drift_tau_s
-        )
+        # the white position and velocity noise and the two Gauss–Markov terms' streams, drawn by
+        # the sample kernel (`NoiseBank`: the bits of `Streams.normal`'s block draws)
+        self._noise = NoiseBank(streams, [(self.name, instance, ch) for ch in CHANNELS], 3)
+        self._bias = _Term(self, streams, "bias", np.array([c.bias_xy_m, c.bias_xy_m, c.bias_z_m]), c.bias_tau_s)
+        self._drift = _Term(self, streams, "drift", np.array([c.drift_xy_m, c.drift_xy_m, c.drift_z_m]), c.drift_tau_s)
         self._times = np.zeros(64, dtype=np.int64)  # the delay line: truth times and (N, 6) rows
         self._rows = np.zeros((64, count, 6))
         self._ring = np.zeros(2, dtype=np.int64)  # oldest index, entries held
@@ -271,16 +273,6 @@ class Gps(Sensor):
         # the values held while a vehicle has no fix: lat, lon, alt, N, E, D, vN, vE, vD, speed, course
         self._held = np.zeros((count, HELD_SIZE))
         self._has_held = False
-
-    def _gauss_markov(self, streams: Streams, channel: str, sigma: np.ndarray, tau_s: float) -> GaussMarkov:
-        """One error term: stationary σ per axis, correlation time τ (random-walk density σ √(2/τ)),
-        started stationary or at zero. Each term has its own streams (`channel`, `channel_init`)."""
-        initial = np.zeros((self.count, 3))
-        if self.config.bias_init == "stationary":
-            initial = sigma * streams.normal(self.name, self.instance, f"{channel}_init", 3).draw()
-        return GaussMarkov(
-            streams.normal(self.name, self.instance, channel, 3), sigma * np.sqrt(2.0 / tau_s), tau_s, initial=initial
-        )
 
     # ---- events -------------------------------------------------------------------------------
 
@@ -369,25 +361,30 @@ class Gps(Sensor):
             self._next_push_us = self._next_reported(time_us)
         if not due or not self.schedule.due(time_us):
             return None
-        c = self.config
         dt = 0.0 if self._last_sample_us is None else (truth.time_us - self._last_sample_us) * 1e-6
         self._last_sample_us = truth.time_us
-        # draws at every sample, whatever the events (streams stay aligned)
-        white = self._white.draw()
-        velocity_noise = self._velocity_noise.draw()
-        bias = self._bias.advance(dt) if dt > 0 else self._bias.value
-        drift = self._drift.advance(dt) if dt > 0 else self._drift.value
+        # the white noise is drawn at every sample, whatever the events (streams stay aligned); the
+        # Gauss–Markov terms advance (a new array each: one kept from before stays as it was) when
+        # time has passed since the last sample
+        bias, drift = self._bias.value, self._drift.value
+        advance = dt > 0
+        if advance:
+            self._bias.value, self._drift.value = np.empty_like(bias), np.empty_like(drift)
+        bias_phi, bias_gain = self._bias.coefficients(dt)
+        drift_phi, drift_gain = self._drift.coefficients(dt)
         oldest = int(self._ring[0])
         n = self.count
-        lat, lon, alt, speed, course, eph, epv = (np.empty(n) for _ in range(7))
-        ned, vel = np.empty((n, 3)), np.empty((n, 3))
-        satellites, fix_type = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+        empty = np.empty
+        lat, lon, alt, speed, course, eph, epv = (empty(n), empty(n), empty(n), empty(n), empty(n), empty(n), empty(n))
+        ned, vel = empty((n, 3)), empty((n, 3))
+        satellites, fix_type = empty(n, dtype=np.int64), empty(n, dtype=np.int64)
         home = truth.home
-        _solve(
-            self._rows[oldest], white, self._white_sigma, velocity_noise, self._velocity_sigma, bias, drift,
-            c.satellites, self._satellites, self._lost, self._jump, home.ecef, home.ned_from_ecef,
-            max(c.course_min_speed_mps, 1e-9), c.eph_m, c.epv_m, self._has_held, self._held,
-            lat, lon, alt, ned, vel, speed, course, eph, epv, satellites, fix_type,
+        nominal, course_min_speed, eph_nominal, epv_nominal = self._nominal
+        _sample(
+            self._noise.rows, advance, bias, bias_phi, bias_gain, self._bias.value, drift, drift_phi, drift_gain,
+            self._drift.value, self._rows[oldest], self._white_sigma, self._velocity_sigma, nominal, self._satellites,
+            self._lost, self._jump, home.ecef, home.ned_from_ecef, course_min_speed, eph_nominal, epv_nominal,
+            self._has_held, self._held, lat, lon, alt, ned, vel, speed, course, eph, epv, satellites, fix_type,
         )  # fmt: skip
         self._has_held = True
         sample = self.last_sample = Sample(
@@ -410,6 +407,63 @@ class Gps(Sensor):
 
 
 HELD_SIZE = 11
+
+# the noise bank's channels, in this order: what `_sample` indexes
+CHANNELS = ("position", "velocity", "bias", "drift")
+
+
+class _Term:
+    """One Gauss–Markov error term's state (N, 3), m: stationary σ per axis, correlation time τ
+    (random-walk density σ √(2/τ)), started stationary (from its own `<channel>_init` stream) or
+    at zero; `coefficients` gives (φ, gain) of `gauss_markov_coefficients` for a sample interval,
+    recomputed only when the interval changes."""
+
+    def __init__(self, gps: Gps, streams: Streams, channel: str, sigma: np.ndarray, tau_s: float) -> None:
+        self.value = np.zeros((gps.count, 3))
+        if gps.config.bias_init == "stationary":
+            self.value = sigma * streams.normal(gps.name, gps.instance, f"{channel}_init", 3).draw()
+        self.random_walk = sigma * np.sqrt(2.0 / tau_s)
+        self.tau_s = float(tau_s)
+        self._dt = -1.0
+        self._phi, self._gain = 0.0, np.zeros(3)
+
+    def coefficients(self, dt_s: float) -> tuple[float, np.ndarray]:
+        if dt_s != self._dt and dt_s > 0:
+            self._dt = dt_s
+            self._phi, gain = gauss_markov_coefficients(self.random_walk, self.tau_s, dt_s)
+            self._gain = np.ascontiguousarray(np.broadcast_to(gain, (3,)))
+        return self._phi, self._gain
+
+
+@njit
+def _sample(
+    noise, advance, bias, bias_phi, bias_gain, new_bias, drift, drift_phi, drift_gain, new_drift, delayed,
+    white_sigma, velocity_sigma, nominal_satellites, satellites_in_view, lost, jump, home_ecef, ned_from_ecef,
+    course_min_speed, eph_nominal, epv_nominal, has_held, held, lat, lon, alt, ned, vel, speed, course, eph, epv,
+    satellites, fix_type,
+):  # fmt: skip
+    """One sample of N vehicles: the draws (white position and velocity noise from the bank's
+    channels 0 and 1, three per vehicle; when `advance`, each Gauss–Markov term b ← φ b + gain w
+    into its new array, w from channels 2 and 3), then `_solve`."""
+    n = delayed.shape[0]
+    white, velocity_noise = np.empty((n, 3)), np.empty((n, 3))
+    for i in range(n):
+        for j in range(3):
+            white[i, j] = standard_normal(noise[0, i])
+        for j in range(3):
+            velocity_noise[i, j] = standard_normal(noise[1, i])
+    if advance:
+        for i in range(n):
+            for j in range(3):
+                new_bias[i, j] = bias_phi * bias[i, j] + bias_gain[j] * standard_normal(noise[2, i])
+            for j in range(3):
+                new_drift[i, j] = drift_phi * drift[i, j] + drift_gain[j] * standard_normal(noise[3, i])
+        bias, drift = new_bias, new_drift
+    _solve(
+        delayed, white, white_sigma, velocity_noise, velocity_sigma, bias, drift, nominal_satellites,
+        satellites_in_view, lost, jump, home_ecef, ned_from_ecef, course_min_speed, eph_nominal, epv_nominal, has_held,
+        held, lat, lon, alt, ned, vel, speed, course, eph, epv, satellites, fix_type,
+    )  # fmt: skip
 
 
 @njit

@@ -4,7 +4,7 @@ For each axis of each instance (up to 3, like PX4's accel/gyro ids 0–2):
 
     measured = clip( M (truth + turn-on bias + b(t) + vibration) + white noise )
     white noise σ_d = N_d / √Δt  (N_d the noise density, Δt the sample period)
-    b(t): first-order Gauss–Markov, exact discretization (`GaussMarkov`'s coefficients)
+    b(t): first-order Gauss–Markov, exact discretization (`gauss_markov_coefficients`)
     M = (I + diag(scale errors)) (I + [misalignment]×): drawn once per instance at start
 
 Defaults are the Analog Devices ADIS16448 figures Gazebo's IMU plugin ships (docs/vehicles.md, "Sensor noise"):
