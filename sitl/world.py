@@ -179,6 +179,8 @@ class World:
         if self._density_scaling:
             density = atmosphere.density(self.environment.home.altitude_m - s.position[:, 2])
         plan = self._plan
+        if plan is not None and plan.state is not self.sim.state:  # reset from outside the world: new arrays
+            plan = self._plan = CompiledStep.of(self)
         if plan is None or not self.compiled or not plan.step(self, actuators, rotor_speeds, core_wind, density):
             self.sim.step(actuators, rotor_speeds=rotor_speeds, wind=core_wind, air_density=density)
             self.last_truth = self.truth()
@@ -232,8 +234,9 @@ class CompiledStep:
     def step(self, world: World, actuators: Any, rotor_speeds: Any, wind: Any, density: Any) -> bool:
         """Take `World.step`'s step in one kernel call; False (nothing done) when this step needs
         the Python route: a command that is not a float64 array of the held shape, or (C,) for one
-        vehicle (the route that converts it or says what is wrong), a magnetic-field lookup due,
-        a reset world."""
+        vehicle (the route that converts it or says what is wrong), a magnetic-field lookup due.
+        The plan is for the simulation's current state arrays (`World.step` makes a new one after
+        a reset from outside the world)."""
         sim = world.sim
         if rotor_speeds is None:
             kind, commands = ACTUATORS, actuators
@@ -248,16 +251,14 @@ class CompiledStep:
             if not (shape[0] == 1 and commands.shape == shape[1:]):
                 return False
             commands = commands[None, :]  # one vehicle's (C,) command: as `Simulation.step` takes it
-        if sim.state is not self.state:  # reset from outside the world: the arrays are new
-            world._plan = CompiledStep.of(world)
-            return False
         t = sim.time_us + sim.dt_us
         mag = self.mag
         mag_due = t >= mag.schedule.next_us
         if mag_due and not mag.field_current(t):
             return False
         mag_in = mag.kernel_arguments(world.last_truth)
-        assert mag_in is not None  # field_current
+        if mag_in is None:  # no field looked up yet (a plan is made after the first lookup)
+            return False
         if not table.holds(world_kernel.MAG_FIELD, mag_in[1]):  # a new field was looked up
             table.replace(world_kernel.MAG_FIELD, mag_in[1])
         imu, baro = self.imu, self.baro

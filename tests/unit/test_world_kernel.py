@@ -57,9 +57,9 @@ def test_the_compiled_step_gives_the_python_routes_bits(count: int) -> None:
     compiled, refused, taken = _fly(True, count, steps, environment=env)
     python, refused_python, none = _fly(False, count, steps, environment=env)
     assert none == 0
-    # most steps take the kernel: not the converted commands (1 in 11), the field lookups (1 s),
-    # the step after the outside reset (counted since it)
-    assert taken >= (steps - 250) * 0.85
+    # most steps take the kernel: not the converted commands (1 in 11), the field lookups (1 s);
+    # counted since the outside reset, which made a new plan
+    assert taken >= (steps - 251) * 0.85
     assert refused == refused_python and sum(refused.values()) == 1
     assert len(compiled) == len(python)
     for a, b in zip(compiled, python, strict=True):
