@@ -91,6 +91,7 @@ def _exercise_hil(world: World) -> None:
     from sitl.link import wire
     from sitl.link.hil import HilEncoder
     from sitl.link.mavlink import Encoder
+    from sitl.sensors.suite import Readings
 
     wire.warm_up()
     link = Encoder(1, 51).mav
@@ -98,3 +99,7 @@ def _exercise_hil(world: World) -> None:
     hil.absorb(world.readings)
     hil.hil_state_quaternion(link, world.last_truth, 9.80665)
     hil.hil_sensor(link, world.time_us)
+    gps = world.sensors.gps
+    if gps is not None and gps.last_sample is not None:  # HIL_GPS's one-call path
+        hil.absorb(Readings([None], [None], [None], gps=gps.last_sample))
+        hil.hil_gps(link)

@@ -15,6 +15,17 @@ if SUPPORT not in sys.path:
 import sitl  # noqa: E402
 
 
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels() -> None:
+    """Every kernel compiled (or loaded) once before the first test, as `sitl run` does before
+    its clock starts (`sitl.warmup`): a test that serves a vehicle in-process against a timeout
+    must not spend it compiling, which takes tens of seconds on a machine that never ran this
+    version (a CI machine's cold cache)."""
+    from sitl.warmup import warm_up
+
+    warm_up()
+
+
 @pytest.fixture(scope="session")
 def iris() -> sitl.Vehicle:
     return sitl.load_vehicle("iris")
