@@ -83,7 +83,10 @@ def test_goto_across_the_fence_stops_or_returns_per_gf_action(action: int, mode:
 
         texts = asyncio.run(asyncio.wait_for(fly(), 300))
         north = max(float(p[0]) for p in track)
-        assert north < HALF_M + 5.0, f"crossed the fence by {north - HALF_M:.1f} m"  # PX4: triggers at the fence
+        # PX4 triggers at the fence, checked at 5 Hz, then brakes at MPC_ACC_HOR from the goto's
+        # MPC_XY_CRUISE: at most 0.2 s · 5 m/s + (5 m/s)² / (2 · 3 m/s²) = 5.2 m, and the jerk-limited
+        # start of the braking; flown through, it would reach 30 m past it
+        assert north < HALF_M + 6.0, f"crossed the fence by {north - HALF_M:.1f} m"
         assert "Geofence: approaching or outside geofence" in texts and "Failsafe activated" in texts
         if mode == FlightMode.RETURN_TO_LAUNCH:
             assert horizontal_distance(truth_ned(vehicle), np.zeros(3)) < 1.0
