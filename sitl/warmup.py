@@ -87,7 +87,7 @@ def _exercise_fence() -> None:
 
 
 def _exercise_hil(world: World) -> None:
-    """The PX4/harness path: the wire packers and unpacker, and the HIL encoder's truth kernel."""
+    """The PX4/harness path: the wire packers and unpacker, and the HIL encoder's kernels."""
     from sitl.link import wire
     from sitl.link.hil import HilEncoder
     from sitl.link.mavlink import Encoder
@@ -99,6 +99,7 @@ def _exercise_hil(world: World) -> None:
     hil.absorb(world.readings)
     hil.hil_state_quaternion(link, world.last_truth, 9.80665)
     hil.hil_sensor(link, world.time_us)
+    hil.warm(world.last_truth)  # the lockstep loop's HIL_STATE_QUATERNION + HIL_SENSOR pair kernel
     gps = world.sensors.gps
     if gps is not None and gps.last_sample is not None:  # HIL_GPS's one-call path
         hil.absorb(Readings([None], [None], [None], gps=gps.last_sample))
