@@ -278,8 +278,9 @@ def hil_sensor_kernel(out: Any, table: Any, seq: int, system: int, component: in
 
 @njit
 def hil_gps_kernel(out: Any, table: Any, seq: int, system: int, component: int, signed: bool,
-             time_usec: int, fix_type: int, lat: int, lon: int, alt: int, eph: int, epv: int, vel: int, vn: int,
-             ve: int, vd: int, cog: int, satellites_visible: int, id_: int, yaw: int) -> int:  # fmt: skip
+                   time_usec: int, fix_type: int, lat: int, lon: int, alt: int, eph: int, epv: int, vel: int,
+                   vn: int, ve: int, vd: int, cog: int, satellites_visible: int, id_: int,
+                   yaw: int) -> int:  # fmt: skip
     b = HEADER_V2
     e = _put(out, b, table, 0, time_usec)
     e = _first(e, _put(out, b, table, 1, fix_type))
@@ -509,8 +510,8 @@ class HilGpsFrame(FramePacker):
         seq = link.seq
         signed = link.signing.sign_outgoing
         n = hil_gps_kernel(self._buf, self._table, seq, link.srcSystem, link.srcComponent, signed,
-                     time_usec, fix_type, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, satellites_visible, id,
-                     yaw)  # fmt: skip
+                           time_usec, fix_type, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, satellites_visible,
+                           id, yaw)  # fmt: skip
         if n < 0 or signed:
             return self._frame(link, seq, signed, n)
         link.seq = (seq + 1) & 0xFF  # the common case inline: a call less per frame (≈ 0.2 µs)
