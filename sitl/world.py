@@ -9,7 +9,7 @@ nothing here keeps another clock.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -30,8 +30,26 @@ CommandFilter = Callable[["World", Any], Any]  # (world, actuators) -> actuators
 ReadingFilter = Callable[["World", Readings], Readings]  # (world, readings) -> what the autopilot gets
 
 
+class SampleArrays(NamedTuple):
+    """One compiled step's samples as their kernels wrote them, for a caller that packs arrays
+    (the lockstep's HIL_SENSOR) without `Readings` being built: None where nothing was sampled.
+    The arrays are the world's and are overwritten by a later sample unless `readings` was read
+    (then its samples keep them): read them before the next step."""
+
+    imu: np.ndarray | None  # (2, N, 3): specific force m/s², body rate rad/s (FRD)
+    baro: np.ndarray | None  # (3, N): pressure Pa, pressure altitude m, temperature °C
+    mag: np.ndarray | None  # (N, 3) gauss, FRD
+    gps: Any  # the other sensors' samples as in Readings
+    rangefinder: Any
+    optical_flow: Any
+    airspeed: Any
+
+
 class World:
     """N vehicles of one kind with environment and sensors; `step` returns the due samples.
+
+    `readings` is built when first read after a compiled step (nothing builds it for a loop that
+    reads `sample_arrays` instead); `advance` is `step` without handing them back.
 
     Observers (`observers=[fn]` or `add_observer(fn)`) are called as `fn(world)` after every step,
     once the new truth and readings are in place (a flight recorder, a checker). They must not
@@ -56,6 +74,8 @@ class World:
         **simulation: Any,
     ) -> None:
         self._observers: list[Observer] = list(observers)
+        self._readings: Readings | None = None
+        self.sample_arrays: SampleArrays | None = None
         # fault layers (scenarios): empty lists cost nothing; see add_command_filter/add_reading_filter
         self._command_filters: list[CommandFilter] = []
         self._reading_filters: list[ReadingFilter] = []
@@ -89,8 +109,22 @@ class World:
             self.vehicle.sensors, self.streams, self.count, self.magnetic, hover, step_us=self.sim.dt_us
         )
         self.last_truth = self._new_truth()
-        self.readings: Readings = self.sensors.update(self.last_truth)
+        self.readings = self.sensors.update(self.last_truth)
         self._plan = CompiledStep.of(self)
+
+    @property
+    def readings(self) -> Readings:
+        """The samples that came due at the last step (None where a sensor had nothing new)."""
+        readings = self._readings
+        if readings is None:
+            assert self._plan is not None  # only a compiled step leaves them to be built
+            readings = self._readings = self._plan.readings()
+        return readings
+
+    @readings.setter
+    def readings(self, readings: Readings) -> None:
+        self._readings = readings
+        self.sample_arrays = None  # the Python route: read `readings`
 
     def reset(self, **initial: Any) -> None:
         """Back to t = 0 from a new initial state (see `State.initial`), sensors and wind restarted
@@ -165,6 +199,11 @@ class World:
 
     def step(self, actuators: Any = None, *, rotor_speeds: Any = None) -> Readings:
         """One step of the simulation with the environment's wind and air; then the sensors."""
+        self.advance(actuators, rotor_speeds=rotor_speeds)
+        return self.readings
+
+    def advance(self, actuators: Any = None, *, rotor_speeds: Any = None) -> None:
+        """`step` without building its `Readings` (built when `readings` is first read)."""
         s = self.sim.state
         if self.wind_model is self._steady_model:
             self.wind, core_wind = self._steady_wind, self._core_wind
@@ -181,15 +220,20 @@ class World:
         plan = self._plan
         if plan is not None and plan.state is not self.sim.state:  # reset from outside the world: new arrays
             plan = self._plan = CompiledStep.of(self)
-        if plan is None or not self.compiled or not plan.step(self, actuators, rotor_speeds, core_wind, density):
+        samples = None
+        if plan is not None and self.compiled:
+            samples = plan.step(self, actuators, rotor_speeds, core_wind, density)
+        if samples is None:
             self.sim.step(actuators, rotor_speeds=rotor_speeds, wind=core_wind, air_density=density)
             self.last_truth = self.truth()
             self.readings = self.sensors.update(self.last_truth)
+        else:
+            self._readings = None  # built from the plan's arrays when read
+            self.sample_arrays = samples
         for rf in self._reading_filters:
             self.readings = rf(self, self.readings)
         for fn in self._observers:
             fn(self)
-        return self.readings
 
 
 class CompiledStep:
@@ -228,51 +272,60 @@ class CompiledStep:
         self.calm = sim.environment_arrays(None, None)  # still air at the reference density
         self.threaded = world.count >= PARALLEL_THRESHOLD
         self.steps = 0  # steps taken by the kernel
-        # what a sensor that is not due is handed (never read): one specialisation of the kernel
-        self.idle = (self.imu.output(), self.baro.output(), self.mag.output())
+        self.suite = suite
+        # each sensor's output array, written when it is due and reused by its next sample unless
+        # Readings were built on it (`handed`: its samples keep it, the next sample gets a new one)
+        self.buffers = [self.imu.output(), self.baro.output(), self.mag.output()]
+        self.handed = [False, False, False]
+        self.last: SampleArrays | None = None  # the last step's samples, `readings`' input
+        self.last_us = 0  # the last step's time
 
-    def step(self, world: World, actuators: Any, rotor_speeds: Any, wind: Any, density: Any) -> bool:
-        """Take `World.step`'s step in one kernel call; False (nothing done) when this step needs
-        the Python route: a command that is not a float64 array of the held shape, or (C,) for one
-        vehicle (the route that converts it or says what is wrong), a magnetic-field lookup due.
-        The plan is for the simulation's current state arrays (`World.step` makes a new one after
-        a reset from outside the world)."""
+    def step(self, world: World, actuators: Any, rotor_speeds: Any, wind: Any, density: Any) -> SampleArrays | None:
+        """Take `World.step`'s step in one kernel call and return its samples; None (nothing done)
+        when this step needs the Python route: a command that is not a float64 array of the held
+        shape, or (C,) for one vehicle (the route that converts it or says what is wrong), a
+        magnetic-field lookup due. The plan is for the simulation's current state arrays
+        (`World.step` makes a new one after a reset from outside the world)."""
         sim = world.sim
         if rotor_speeds is None:
             kind, commands = ACTUATORS, actuators
         elif actuators is None:
             kind, commands = ROTOR_SPEEDS, rotor_speeds
         else:
-            return False
+            return None
         shape, low, high, table = self.kinds[kind]
         if type(commands) is not np.ndarray or commands.dtype != np.float64:
-            return False
+            return None
         if commands.shape != shape:
             if not (shape[0] == 1 and commands.shape == shape[1:]):
-                return False
+                return None
             commands = commands[None, :]  # one vehicle's (C,) command: as `Simulation.step` takes it
         t = sim.time_us + sim.dt_us
         mag = self.mag
         mag_due = t >= mag.schedule.next_us
         if mag_due and not mag.field_current(t):
-            return False
+            return None
         mag_in = mag.kernel_arguments(world.last_truth)
         if mag_in is None:  # no field looked up yet (a plan is made after the first lookup)
-            return False
+            return None
         if not table.holds(world_kernel.MAG_FIELD, mag_in[1]):  # a new field was looked up
             table.replace(world_kernel.MAG_FIELD, mag_in[1])
         imu, baro = self.imu, self.baro
-        imu_out, baro_out, mag_out = self.idle
+        buffers, handed = self.buffers, self.handed
         due = 0
         if t >= imu.schedule.next_us and imu.schedule.due(t):
             due |= world_kernel.IMU
-            imu_out = imu.output()
+            if handed[0]:
+                buffers[0], handed[0] = imu.output(), False
         if t >= baro.schedule.next_us and baro.schedule.due(t):
             due |= world_kernel.BARO
-            baro_out = baro.output()
+            if handed[1]:
+                buffers[1], handed[1] = baro.output(), False
         if mag_due and mag.schedule.due(t):
             due |= world_kernel.MAG
-            mag_out = mag.output()
+            if handed[2]:
+                buffers[2], handed[2] = mag.output(), False
+        imu_out, baro_out, mag_out = buffers  # a sensor not due is handed its array unwritten
         wind_array, rho = self.calm if wind is None and density is None else sim.environment_arrays(wind, density)
         args = (commands, wind_array, rho, imu_out, baro_out, mag_out, table.table, due, low, high, kind, self.dt,
                 self.substeps, self.method, t * 1e-6, self.home_altitude)  # fmt: skip
@@ -283,10 +336,24 @@ class CompiledStep:
         sim.commit(commands, kind, refused)
         self.steps += 1
         truth = world.last_truth = world.truth()
-        world.readings = world.sensors.collect(
-            truth,
-            imu.sample(t, imu_out) if due & world_kernel.IMU else None,
-            baro.sample(t, baro_out) if due & world_kernel.BARO else None,
-            mag.sample(t, mag_out) if due & world_kernel.MAG else None,
+        self.last_us = t
+        self.last = SampleArrays(
+            imu_out if due & world_kernel.IMU else None,
+            baro_out if due & world_kernel.BARO else None,
+            mag_out if due & world_kernel.MAG else None,
+            *self.suite.update_others(truth),
         )
-        return True
+        return self.last
+
+    def readings(self) -> Readings:
+        """The last step's `Readings`, built on its arrays (which its samples keep from now on)."""
+        last, t, handed = self.last, self.last_us, self.handed
+        assert last is not None
+        imu_sample = baro_sample = mag_sample = None
+        if last.imu is not None:
+            imu_sample, handed[0] = self.imu.sample(t, last.imu), True
+        if last.baro is not None:
+            baro_sample, handed[1] = self.baro.sample(t, last.baro), True
+        if last.mag is not None:
+            mag_sample, handed[2] = self.mag.sample(t, last.mag), True
+        return self.suite.collect(imu_sample, baro_sample, mag_sample, last[3:])

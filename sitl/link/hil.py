@@ -19,11 +19,13 @@ from sitl.link import wire
 from sitl.model.array_table import ArrayTable, view
 from sitl.model.jit import njit
 from sitl.model.rigid_body import rotate_body_to_ned
+from sitl.sensors import airspeed as airspeed_module
 from sitl.sensors import gps as gps_module
 from sitl.sensors import optical_flow as flow_module
 from sitl.sensors import rangefinder as range_module
 from sitl.sensors.base import Truth
 from sitl.sensors.suite import Readings
+from sitl.world import SampleArrays
 
 ACCEL = 0x7
 GYRO = 0x38
@@ -38,18 +40,21 @@ G_TO_MILLI_G = 1000.0 / 9.80665
 class HilEncoder:
     """Builds the HIL frames of one vehicle (index `i` of a World's batch).
 
-    `absorb` takes every step's readings; the `hil_*` methods pack what is pending into MAVLink 2
-    frames on `link` (the pymavlink `MAVLink` whose system, component, sequence and signing they
-    use: `sitl.link.wire`'s compiled packers, byte-identical to pymavlink's) and clear it, so a
-    sensor sampled between two HIL_SENSOR messages is never lost or sent twice.
+    `absorb` (or `absorb_arrays`, for a compiled step's arrays) takes every step's samples; the
+    `hil_*` methods pack what is pending into MAVLink 2 frames on `link` (the pymavlink `MAVLink`
+    whose system, component, sequence and signing they use: `sitl.link.wire`'s compiled packers,
+    byte-identical to pymavlink's) and clear it, so a sensor sampled between two HIL_SENSOR
+    messages is never lost or sent twice.
     """
 
     def __init__(self, i: int = 0) -> None:
         self.i = i
-        self._accel = np.zeros(3)
-        self._gyro = np.zeros(3)
-        self._mag = np.zeros(3)
-        self._baro = (0.0, 0.0, 0.0)  # hPa, m, °C
+        # the last sample of each group, as the sensors' output arrays hold it (row i): the world's
+        # own arrays after a compiled step (`absorb_arrays`), else a copy into these (`absorb`)
+        self._own_imu = np.zeros((2, i + 1, 3))  # specific force m/s², body rate rad/s
+        self._own_baro = np.zeros((3, i + 1))  # pressure Pa, pressure altitude m, temperature °C
+        self._own_mag = np.zeros((i + 1, 3))  # gauss
+        self._imu, self._baro, self._mag = self._own_imu, self._own_baro, self._own_mag
         self._diff = 0.0
         self._fields = 0
         self._gps: gps_module.Sample | None = None
@@ -81,38 +86,65 @@ class HilEncoder:
         return bool(self._fields & ACCEL)
 
     def absorb(self, readings: Readings) -> None:
+        """Take one step's readings (the Python route, or readings a filter changed)."""
         i = self.i
         imu, mag, baro = readings.imu, readings.mag, readings.baro
         if imu and imu[0] is not None:
-            self._accel = imu[0].accel[i]
-            self._gyro = imu[0].gyro[i]
+            self._own_imu[0, i], self._own_imu[1, i] = imu[0].accel[i], imu[0].gyro[i]
+            self._imu = self._own_imu
             self._fields |= ACCEL | GYRO
         if mag and mag[0] is not None:
-            self._mag = mag[0].field[i]
+            self._own_mag[i] = mag[0].field[i]
+            self._mag = self._own_mag
             self._fields |= MAG
         if baro and baro[0] is not None:
             b = baro[0]
-            self._baro = (float(b.pressure_pa[i]) / 100.0, float(b.pressure_altitude_m[i]), float(b.temperature_c[i]))
+            self._own_baro[:, i] = b.pressure_pa[i], b.pressure_altitude_m[i], b.temperature_c[i]
+            self._baro = self._own_baro
             self._fields |= BARO
-        if readings.airspeed is not None:
-            self._diff = float(readings.airspeed.differential_pressure_hpa[i])
+        self._absorb_others(readings.gps, readings.rangefinder, readings.optical_flow, readings.airspeed)
+
+    def absorb_arrays(self, samples: SampleArrays) -> None:
+        """`absorb` of a compiled step's samples as the world's arrays hold them (no Readings built):
+        kept by reference, read when the next frame is packed, before the world steps again."""
+        if samples.imu is not None:
+            self._imu = samples.imu
+            self._fields |= ACCEL | GYRO
+        if samples.mag is not None:
+            self._mag = samples.mag
+            self._fields |= MAG
+        if samples.baro is not None:
+            self._baro = samples.baro
+            self._fields |= BARO
+        self._absorb_others(samples.gps, samples.rangefinder, samples.optical_flow, samples.airspeed)
+
+    def _absorb_others(
+        self,
+        gps: gps_module.Sample | None,
+        rangefinder: range_module.Sample | None,
+        optical_flow: flow_module.Sample | None,
+        airspeed: airspeed_module.Sample | None,
+    ) -> None:
+        if airspeed is not None:
+            self._diff = float(airspeed.differential_pressure_hpa[self.i])
             self._fields |= DIFF_PRESSURE
-        if readings.gps is not None:
-            self._gps = readings.gps
-        if readings.rangefinder is not None:
-            self._range = readings.rangefinder
-        if readings.optical_flow is not None:
-            self._flow = readings.optical_flow
+        if gps is not None:
+            self._gps = gps
+        if rangefinder is not None:
+            self._range = rangefinder
+        if optical_flow is not None:
+            self._flow = optical_flow
 
     def hil_sensor(self, link: mavlink.MAVLink, time_us: int) -> bytes | None:
         """HIL_SENSOR (id 0) with the groups sampled since the last one; None if none was."""
         fields, self._fields = self._fields, 0
         if fields == 0:
             return None
-        pressure, altitude, temperature = self._baro
+        i, imu, baro = self.i, self._imu, self._baro
         return self._sensor_frame.pack(
-            link, time_us, self._accel, self._gyro, self._mag, pressure, self._diff, altitude, temperature, fields, 0
-        )
+            link, time_us, imu[0, i], imu[1, i], self._mag[i], float(baro[0, i]) / 100.0, self._diff,
+            float(baro[1, i]), float(baro[2, i]), fields, 0,
+        )  # fmt: skip
 
     def hil_gps(self, link: mavlink.MAVLink) -> bytes | None:
         """HIL_GPS of the GPS sample taken since the last one; None if none was. One kernel call
@@ -188,7 +220,6 @@ class HilEncoder:
         self._pack_pair(mavlink.MAVLink(None), truth, 0.0, False, 0)
 
     def _pack_pair(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool, fields: int) -> int:
-        pressure, altitude, temperature = self._baro
         if self._pair_rows is None or self._pair_rows.arrays[3] is not truth.attitude:  # new truth arrays
             home = truth.home
             self._pair_rows = ArrayTable(
@@ -197,9 +228,8 @@ class HilEncoder:
                 PAIR_LAYOUT,
             )  # fmt: skip
         return _truth_and_sensor(
-            self._pair_rows.table, truth.wind, self._accel, self._gyro, self._mag, link.seq, link.srcSystem,
-            link.srcComponent, truth_due, self.i, gravity, truth.time_us, fields, pressure, self._diff, altitude,
-            temperature,
+            self._pair_rows.table, truth.wind, self._imu, self._mag, self._baro, link.seq, link.srcSystem,
+            link.srcComponent, truth_due, self.i, gravity, truth.time_us, fields, self._diff,
         )  # fmt: skip
 
     def _one_by_one(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool) -> bytes:
@@ -216,11 +246,12 @@ PAIR_LAYOUT: tuple[tuple[type, int], ...] = (
 
 
 @njit
-def _truth_and_sensor(rows, wind, accel, gyro, mag, seq, system, component, truth_due, i, gravity, time_us, fields,
-                      pressure, diff, altitude, temperature):  # fmt: skip
+def _truth_and_sensor(rows, wind, imu, mag, baro, seq, system, component, truth_due, i, gravity, time_us, fields,
+                      diff):  # fmt: skip
     """`HilEncoder.truth_and_sensor`'s frames into the buffer of `rows` (`PAIR_LAYOUT`):
     HIL_STATE_QUATERNION (when due) with sequence `seq`, then HIL_SENSOR (when `fields`) with the
-    next; their total length, or −1 when either refused a value (nothing is taken as sent then)."""
+    next, vehicle i's row of the sensors' output arrays (`HilEncoder.absorb`); their total length,
+    or −1 when either refused a value (nothing is taken as sent then)."""
     out = view(rows, 0, uint8, 1)
     n = 0
     if truth_due:
@@ -240,8 +271,8 @@ def _truth_and_sensor(rows, wind, accel, gyro, mag, seq, system, component, trut
         seq = (seq + 1) & 0xFF
     if fields != 0:
         m = wire.hil_sensor_kernel(
-            out[n:], view(rows, 2, int64, 2), seq, system, component, False, time_us, accel, gyro, mag, pressure, diff,
-            altitude, temperature, fields, 0,
+            out[n:], view(rows, 2, int64, 2), seq, system, component, False, time_us, imu[0, i], imu[1, i], mag[i],
+            baro[0, i] / 100.0, diff, baro[1, i], baro[2, i], fields, 0,
         )  # fmt: skip
         if m < 0:
             return -1

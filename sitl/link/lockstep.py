@@ -325,11 +325,15 @@ class VehicleServer:
         hil = self.hil
         for _ in range(1000):
             if self._armed:
-                world.step(actuators=self._controls_row)
+                world.advance(actuators=self._controls_row)
             else:
-                world.step(rotor_speeds=self._zero_speeds)  # disarmed: motors spin down
+                world.advance(rotor_speeds=self._zero_speeds)  # disarmed: motors spin down
             self.stats.steps += 1
-            hil.absorb(world.readings)
+            samples = world.sample_arrays
+            if samples is None:
+                hil.absorb(world.readings)
+            else:  # a compiled step: its arrays, no Readings built
+                hil.absorb_arrays(samples)
             if hil.imu_pending:
                 break
         t = world.time_us

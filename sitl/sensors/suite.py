@@ -127,21 +127,21 @@ class SensorSuite:
             [imus[0].update(truth)] if len(imus) == 1 else [s.update(truth) for s in imus],
             [baros[0].update(truth)] if len(baros) == 1 else [s.update(truth) for s in baros],
             [mags[0].update(truth)] if len(mags) == 1 else [s.update(truth) for s in mags],
-            *self._update_others(truth),
+            *self.update_others(truth),
         )
 
     def collect(
         self,
-        truth: Truth,
         imu_sample: imu.Sample | None,
         baro_sample: barometer.Sample | None,
         mag_sample: magnetometer.Sample | None,
+        others: tuple[Any, Any, Any, Any],
     ) -> Readings:
-        """`update` for a suite of one IMU, baro and magnetometer whose samples of this instant
-        the caller's kernel took (`sitl.world_kernel`): the other sensors update here."""
-        return Readings([imu_sample], [baro_sample], [mag_sample], *self._update_others(truth))
+        """`update`'s Readings for a suite of one IMU, baro and magnetometer whose samples the
+        caller's kernel took (`sitl.world_kernel`), with what `update_others` gave that instant."""
+        return Readings([imu_sample], [baro_sample], [mag_sample], *others)
 
-    def _update_others(self, truth: Truth) -> tuple[Any, Any, Any, Any]:
+    def update_others(self, truth: Truth) -> tuple[Any, Any, Any, Any]:
         """The GPS, rangefinder, optical-flow and airspeed samples due now (Readings' order)."""
         gps = None if self.gps is None else self.gps.update(truth)
         optional = self._optional

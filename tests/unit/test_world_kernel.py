@@ -75,3 +75,41 @@ def test_a_world_the_kernel_cannot_take_uses_the_python_route() -> None:
             w.step(actuators=w.vehicle.hover_commands()[None, :])
         assert w.time_us == 5 * w.sim.dt_us and w.compiled_steps == 0
     assert len(two_imus.readings.imu) == 2 and two_imus.readings.imu[1] is not None
+
+
+def test_readings_built_late_or_never_are_the_samples_of_their_step() -> None:
+    """`advance` builds no Readings; read later (or at some steps only) they are the Python
+    route's of that step, and samples kept from an earlier step are not overwritten by the
+    output arrays' reuse (a sample nobody read is the one whose array a later sample reuses)."""
+    lazy, eager = World("iris", seed=3), World("iris", seed=3)
+    eager.compiled = False
+    for w in (lazy, eager):
+        w.reset(position=[0.0, 0.0, -10.0], rotor_speed=w.vehicle.hover_speeds())
+    hover = lazy.vehicle.hover_commands()[None, :]
+    kept: list[tuple[Any, list[np.ndarray]]] = []  # (a sample kept from an early step, its values then)
+    for k in range(600):
+        taken = lazy.compiled_steps
+        lazy.advance(actuators=hover)
+        eager.step(actuators=hover)
+        arrays = lazy.sample_arrays  # None at a Python-route step (a field lookup, once a second)
+        assert eager.sample_arrays is None and (arrays is None) == (lazy.compiled_steps == taken)
+        if arrays is not None and arrays.imu is not None:  # the arrays the kernel wrote are this step's samples' values
+            np.testing.assert_array_equal(arrays.imu[0], eager.readings.imu[0].accel)
+            np.testing.assert_array_equal(arrays.imu[1], eager.readings.imu[0].gyro)
+        if arrays is not None and arrays.baro is not None:
+            np.testing.assert_array_equal(arrays.baro[0], eager.readings.baro[0].pressure_pa)
+        if k % 7 == 0 or k % 50 == 13:
+            for a, b in zip(_values(lazy), _values(eager), strict=True):
+                np.testing.assert_array_equal(a, b)
+            for group in (lazy.readings.baro, lazy.readings.mag):
+                if group[0] is not None and len(kept) < 8:
+                    kept.append((group[0], [np.copy(v) for v in vars_of(group[0])]))
+    assert lazy.compiled_steps > 500
+    assert kept
+    for sample, values in kept:  # 600 steps later: the arrays they were handed are unchanged
+        for a, b in zip(vars_of(sample), values, strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def vars_of(sample: Any) -> list[np.ndarray]:
+    return [getattr(sample, f) for f in sample.__slots__ if isinstance(getattr(sample, f), np.ndarray)]

@@ -45,20 +45,32 @@ def reference_truth(truth, gravity: float) -> mavlink.MAVLink_hil_state_quaterni
     )  # fmt: skip
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_hil_frames_equal_pymavlink_over_a_flight(seed: int) -> None:
-    """Every HIL frame of 4 s of a tumbling, climbing, windy flight equals pymavlink's bytes."""
-    world = World("iris", seed=seed, environment=None)
+@pytest.mark.parametrize("seed, arrays", [(0, False), (1, False), (2, False), (0, True), (1, True)])
+def test_hil_frames_equal_pymavlink_over_a_flight(seed: int, arrays: bool) -> None:
+    """Every HIL frame of 4 s of a tumbling, climbing, windy flight equals pymavlink's bytes, the
+    encoder fed the readings or (`arrays`, as the lockstep loop does) the compiled step's output
+    arrays, no Readings built; the expected values come from a twin world on the Python route."""
+    world, twin = World("iris", seed=seed, environment=None), World("iris", seed=seed, environment=None)
+    twin.compiled = False
     rng = np.random.default_rng(seed)
-    world.reset(position=[3.0, -2.0, -40.0], velocity=rng.normal(0, 3, 3).tolist(), rotor_speed=[500.0] * 4)
+    initial = {"position": [3.0, -2.0, -40.0], "velocity": rng.normal(0, 3, 3).tolist(), "rotor_speed": [500.0] * 4}
+    world.reset(**initial)
+    twin.reset(**initial)
     fast, reference = Encoder(1, 51).mav, Encoder(1, 51)
     hil, gravity = HilEncoder(0), 9.80665
-    sensors = truths = gps_frames = 0
+    sensors = truths = gps_frames = from_arrays = 0
     last_baro, last_mag = (0.0, 0.0, 0.0), [0.0, 0.0, 0.0]
     for step in range(1000):
-        world.step(actuators=rng.uniform(0.3, 0.9, 4))
-        hil.absorb(world.readings)
-        gps = world.readings.gps
+        commands = rng.uniform(0.3, 0.9, 4)
+        world.advance(actuators=commands)
+        twin.step(actuators=commands)
+        samples = world.sample_arrays
+        if arrays and samples is not None:
+            hil.absorb_arrays(samples)
+            from_arrays += 1
+        else:
+            hil.absorb(world.readings)
+        gps = twin.readings.gps
         frame = hil.hil_gps(fast)
         if gps is not None:
             assert frame == reference.pack(mavlink.MAVLink_hil_gps_message(**gps_module.to_mavlink_fields(gps, 0)))
@@ -67,7 +79,7 @@ def test_hil_frames_equal_pymavlink_over_a_flight(seed: int) -> None:
             truth = world.last_truth
             assert hil.hil_state_quaternion(fast, truth, gravity) == reference.pack(reference_truth(truth, gravity))
             truths += 1
-        imu, baro, mag = world.readings.imu[0], world.readings.baro[0], world.readings.mag[0]
+        imu, baro, mag = twin.readings.imu[0], twin.readings.baro[0], twin.readings.mag[0]
         if baro is not None:
             last_baro = (
                 float(baro.pressure_pa[0]) / 100.0, float(baro.pressure_altitude_m[0]), float(baro.temperature_c[0])
@@ -88,6 +100,7 @@ def test_hil_frames_equal_pymavlink_over_a_flight(seed: int) -> None:
             assert frame == reference.pack(msg)
             sensors += 1
     assert sensors == 1000 and truths == 334 and gps_frames == 40
+    assert from_arrays >= 995 if arrays else from_arrays == 0  # all but the field lookups' steps (1 s)
 
 
 @pytest.mark.parametrize("signed", [False, True])
