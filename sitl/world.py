@@ -25,6 +25,7 @@ from sitl.sensors.suite import Readings, SensorSuite
 from sitl.simulation import Simulation
 from sitl.vehicle import Vehicle, load_vehicle
 
+FLOAT64 = np.dtype(np.float64)  # NumPy's usual instance of it: an identity test first
 Observer = Callable[["World"], None]
 CommandFilter = Callable[["World", Any], Any]  # (world, actuators) -> actuators the physics gets
 ReadingFilter = Callable[["World", Readings], Readings]  # (world, readings) -> what the autopilot gets
@@ -294,7 +295,10 @@ class CompiledStep:
         else:
             return None
         shape, low, high, table = self.kinds[kind]
-        if type(commands) is not np.ndarray or commands.dtype != np.float64:
+        if type(commands) is not np.ndarray:
+            return None
+        dtype = commands.dtype
+        if dtype is not FLOAT64 and dtype != FLOAT64:  # an unpickled array's is equal, not the same
             return None
         if commands.shape != shape:
             if not (shape[0] == 1 and commands.shape == shape[1:]):
@@ -337,13 +341,14 @@ class CompiledStep:
         self.steps += 1
         truth = world.last_truth = world.truth()
         self.last_us = t
-        self.last = SampleArrays(
+        sampled = (
             imu_out if due & world_kernel.IMU else None,
             baro_out if due & world_kernel.BARO else None,
             mag_out if due & world_kernel.MAG else None,
             *self.suite.update_others(truth),
         )
-        return self.last
+        self.last = samples = tuple.__new__(SampleArrays, sampled)  # NamedTuple's own __new__ costs twice this
+        return samples
 
     def readings(self) -> Readings:
         """The last step's `Readings`, built on its arrays (which its samples keep from now on)."""

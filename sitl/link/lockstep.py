@@ -115,6 +115,7 @@ class VehicleServer:
         self.waiting_since: tuple[int, float] | None = None
         self.lagged = 0  # times the server fell behind `speed` × real time and re-based (all sessions)
         self._preempt: Callable[[], bool] | None = None
+        self._wait = min(0.25, config.stall_timeout_s)  # each read's wait: constant (re-arming a socket timeout costs)
 
     @property
     def armed(self) -> bool:
@@ -206,23 +207,28 @@ class VehicleServer:
         if self._controls_time_us >= t:  # already here (e.g. taken while still pacing the boot)
             return True
         started = time.monotonic()
+        data = peer.recv(self._wait)  # the usual case: the reply is there, or comes within the wait
+        if data:
+            self._feed(data, decoder)
+            if self._controls_time_us >= t and self.waiting_since is None:
+                return True
+        return self._await_longer(peer, decoder, stop, t, started)
+
+    def _await_longer(self, peer: Peer, decoder: Decoder, stop: threading.Event, t: int, started: float) -> bool:
+        """`_await_controls` after its first read brought no controls for `t` (waiting since `started`)."""
         next_report = started + self.config.stall_timeout_s
         interval = self.config.stall_timeout_s
-        wait = min(0.25, self.config.stall_timeout_s)  # constant: re-arming a socket timeout costs
-        while not stop.is_set():
-            data = peer.recv(wait)
-            if data:
-                self._feed(data, decoder)
-                if self._controls_time_us >= t:
-                    if self.waiting_since is not None:
-                        log.warning(
-                            "%s: lockstep resumed after %.2f s: HIL_ACTUATOR_CONTROLS for t=%d µs",
-                            self.label,
-                            time.monotonic() - started,
-                            self._controls_time_us,
-                        )
-                        self.waiting_since = None
-                    return True
+        while True:
+            if self._controls_time_us >= t:
+                if self.waiting_since is not None:
+                    log.warning(
+                        "%s: lockstep resumed after %.2f s: HIL_ACTUATOR_CONTROLS for t=%d µs",
+                        self.label,
+                        time.monotonic() - started,
+                        self._controls_time_us,
+                    )
+                    self.waiting_since = None
+                return True
             now = time.monotonic()
             # a waiting peer is looked for at every wait once the stall is due, not only at the
             # (doubling) reports: a PX4 rebooted a minute into a hang is served at once, not in 30 s
@@ -244,7 +250,11 @@ class VehicleServer:
                 )  # fmt: skip
                 interval = min(interval * 2, 30.0)
                 next_report = now + interval
-        return False
+            if stop.is_set():
+                return False
+            data = peer.recv(self._wait)
+            if data:
+                self._feed(data, decoder)
 
     def exchange(self, peer: Peer, messages: Iterable[mavlink.MAVLink_message]) -> None:
         """One lockstep exchange without a socket or a clock: take the peer's messages, then step
@@ -321,14 +331,13 @@ class VehicleServer:
     def _step_and_send(self, peer: Peer) -> None:
         """Step the physics with the latest controls until the IMU samples (once per step at the
         default 250 Hz), then send everything sampled meanwhile, HIL_SENSOR last."""
-        world = self.world
-        hil = self.hil
+        world, hil, stats = self.world, self.hil, self.stats
         for _ in range(1000):
             if self._armed:
                 world.advance(actuators=self._controls_row)
             else:
                 world.advance(rotor_speeds=self._zero_speeds)  # disarmed: motors spin down
-            self.stats.steps += 1
+            stats.steps += 1
             samples = world.sample_arrays
             if samples is None:
                 hil.absorb(world.readings)
@@ -364,11 +373,15 @@ class VehicleServer:
                 self._next_truth_us = t + interval
         sensor = hil.sensor_pending
         if truth_due or sensor:  # HIL_SENSOR last: PX4 advances its clock on it, the rest is there
-            frames.append(hil.truth_and_sensor(link, world.last_truth, self._gravity, truth_due))  # one compiled call
-            sent = self.stats.sent
+            pair = hil.truth_and_sensor(link, world.last_truth, self._gravity, truth_due)  # one compiled call
+            sent = stats.sent
             if truth_due:
                 sent["HIL_STATE_QUATERNION"] += 1
             if sensor:
                 sent["HIL_SENSOR"] += 1
             self.last_sent.update("HIL_SENSOR" if sensor else "HIL_STATE_QUATERNION", t, time.monotonic())
+            if not frames:  # the usual step: the pair alone
+                peer.send(pair)
+                return
+            frames.append(pair)
         peer.send(b"".join(frames))
