@@ -260,16 +260,12 @@ class CompiledStep:
         baro_in = self.baro.kernel_arguments(truth)
         mag_in = self.mag.kernel_arguments(truth)
         assert imu_in is not None and mag_in is not None  # `of` builds no plan otherwise
-        _held, _state, _landed, _kind, _vp, _rp, self.dt, self.substeps, self.method, _work, _out = (
-            sim.kernel_arguments(ACTUATORS)
-        )
-        self.home_altitude = baro_in[3]
-        # per command kind: (the held commands' shape, clip limits, the kernel's table)
-        self.kinds: dict[int, tuple[tuple[int, ...], float, float, ArrayTable]] = {}
+        # per command kind: (the held commands' shape, the kernel's table)
+        self.kinds: dict[int, tuple[tuple[int, ...], ArrayTable]] = {}
         for kind in (ACTUATORS, ROTOR_SPEEDS):
             core = sim.kernel_arguments(kind)
-            table = world_kernel.table(core, imu_in, baro_in, mag_in)
-            self.kinds[kind] = (core[0].shape, *sim.command_limits(kind), table)
+            table = world_kernel.table(core, imu_in, baro_in, mag_in, sim.command_limits(kind))
+            self.kinds[kind] = (core[0].shape, table)
         self.calm = sim.environment_arrays(None, None)  # still air at the reference density
         self.threaded = world.count >= PARALLEL_THRESHOLD
         self.steps = 0  # steps taken by the kernel
@@ -294,7 +290,7 @@ class CompiledStep:
             kind, commands = ROTOR_SPEEDS, rotor_speeds
         else:
             return None
-        shape, low, high, table = self.kinds[kind]
+        shape, table = self.kinds[kind]
         if type(commands) is not np.ndarray:
             return None
         dtype = commands.dtype
@@ -331,8 +327,7 @@ class CompiledStep:
                 buffers[2], handed[2] = mag.output(), False
         imu_out, baro_out, mag_out = buffers  # a sensor not due is handed its array unwritten
         wind_array, rho = self.calm if wind is None and density is None else sim.environment_arrays(wind, density)
-        args = (commands, wind_array, rho, imu_out, baro_out, mag_out, table.table, due, low, high, kind, self.dt,
-                self.substeps, self.method, t * 1e-6, self.home_altitude)  # fmt: skip
+        args = (commands, wind_array, rho, imu_out, baro_out, mag_out, table.table, due, t * 1e-6)
         if self.threaded:  # one pool task per CPU thread for the whole step
             refused = sum(over_rows(world_kernel.world_rows, world.count, *args))
         else:

@@ -43,30 +43,41 @@ LAYOUT: tuple[tuple[Any, ...], ...] = (
     (np.uint64, 3, "C"),  # the baro: position, rotor speed, ground, drift, coefficients, noise
     (np.float64, 2), (np.float64, 2), (np.float64, 2, "C"), (np.float64, 1, "C"),
     (np.uint64, 3, "C"),  # the magnetometer: attitude, field, bias, coefficients, noise
+    (np.float64, 1, "C"),  # the settings: `SETTINGS`
 )  # fmt: skip
 MAG_FIELD = 22  # the row a magnetic-field lookup replaces
+# the last row's values, the call's constants (a scalar argument costs its unboxing every call)
+SETTINGS = ("low", "high", "kind", "dt", "substeps", "method", "home_altitude")
 
 
 def table(
-    core: tuple[Any, ...], imu_in: tuple[Any, ...], baro_in: tuple[Any, ...], mag_in: tuple[Any, ...]
+    core: tuple[Any, ...],
+    imu_in: tuple[Any, ...],
+    baro_in: tuple[Any, ...],
+    mag_in: tuple[Any, ...],
+    limits: tuple[float, float],
 ) -> ArrayTable:
-    """The table of `world_step` from `Simulation.kernel_arguments` and the three sensors'
-    `kernel_arguments` (their scalars, the baro's home altitude and the core's, are passed apart)."""
-    held, state, landed, _kind, vehicle, rotors, _dt, _substeps, _method, work, outputs = core
-    position, rotor_speed, ground, _home, drift, baro_coef, baro_noise = baro_in
+    """The table of `world_step` from `Simulation.kernel_arguments`, the three sensors'
+    `kernel_arguments` and the command's clip limits (`Simulation.command_limits`); the core's
+    and the baro's scalars go to the settings row."""
+    held, state, landed, kind, vehicle, rotors, dt, substeps, method, work, outputs = core
+    position, rotor_speed, ground, home_altitude, drift, baro_coef, baro_noise = baro_in
+    settings = np.array([*limits, kind, dt, substeps, method, home_altitude], dtype=np.float64)
     arrays = [held, state, landed, vehicle, rotors, work, outputs, *imu_in,
-              position, rotor_speed, ground, drift, baro_coef, baro_noise, *mag_in]  # fmt: skip
+              position, rotor_speed, ground, drift, baro_coef, baro_noise, *mag_in, settings]  # fmt: skip
     return ArrayTable(arrays, LAYOUT)
 
 
 @njit
-def world_rows(commands, wind, density, imu_out, baro_out, mag_out, rows, due, low, high, kind, dt, substeps, method,
-               time_s, home_altitude, start, stop):  # fmt: skip
+def world_rows(commands, wind, density, imu_out, baro_out, mag_out, rows, due, time_s, start, stop):
     """For vehicles start…stop−1: accept `commands` into the held rows (`accept_rows`: a
     non-finite row keeps the last), advance the core (`step_batch`), then take the samples whose
     bit is set in `due` (IMU, BARO, MAG) into their `*_out` arrays; `rows` is `table`'s (`LAYOUT`:
     its C-contiguous rows are read as such). Returns how many of the command rows were refused."""
     c, a = contiguous_view, view
+    settings = c(rows, 26, float64, 1)
+    low, high, kind, dt = settings[0], settings[1], np.int64(settings[2]), settings[3]
+    substeps, method, home_altitude = np.int64(settings[4]), np.int64(settings[5]), settings[6]
     held = c(rows, 0, float64, 2)
     refused = accept_rows(commands, held, low, high, start, stop)
     step_batch(
@@ -93,8 +104,6 @@ def world_rows(commands, wind, density, imu_out, baro_out, mag_out, rows, due, l
 
 
 @njit
-def world_step(commands, wind, density, imu_out, baro_out, mag_out, rows, due, low, high, kind, dt, substeps, method,
-               time_s, home_altitude):  # fmt: skip
+def world_step(commands, wind, density, imu_out, baro_out, mag_out, rows, due, time_s):
     """`world_rows` over every vehicle, in one call (the few-vehicle path, without row bounds)."""
-    return world_rows(commands, wind, density, imu_out, baro_out, mag_out, rows, due, low, high, kind, dt, substeps,
-                      method, time_s, home_altitude, 0, commands.shape[0])  # fmt: skip
+    return world_rows(commands, wind, density, imu_out, baro_out, mag_out, rows, due, time_s, 0, commands.shape[0])
