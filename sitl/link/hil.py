@@ -148,8 +148,8 @@ class HilEncoder:
 
     def hil_gps(self, link: mavlink.MAVLink) -> bytes | None:
         """HIL_GPS of the GPS sample taken since the last one; None if none was. One kernel call
-        (`_hil_gps_frame`) unless the link signs or a value is not finite (then pymavlink's
-        field conversion, `gps.to_mavlink_fields`, which is the definition, and its refusal)."""
+        (`_hil_gps_frame`) unless the link signs (then pymavlink's packer, with the same field
+        values, `gps.to_mavlink_fields`) or a value is not finite (its clear refusal raises)."""
         sample, self._gps = self._gps, None
         if sample is None:
             return None

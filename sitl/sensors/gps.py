@@ -525,13 +525,22 @@ def _solve(
             held[i, 9], held[i, 10] = speed[i], course[i]
 
 
+# `wire_fields`' order: HIL_GPS's fields but `time_usec` and `id`, by their pymavlink names
+WIRE_FIELDS = (
+    "fix_type", "lat", "lon", "alt", "eph", "epv", "vel", "vn", "ve", "vd", "cog", "satellites_visible", "yaw",
+)  # fmt: skip
+
+
 @njit
 def wire_fields(fix_type, lat, lon, alt, eph, epv, speed, velocity, course, satellites, i, out):
-    """`to_mavlink_fields` compiled (the link's per-sample path; the Python function stays the
-    definition and the tests compare them): vehicle i's HIL_GPS values but `time_usec` and `id`,
-    in its field order (fix_type, lat, lon, alt, eph, epv, vel, vn, ve, vd, cog, satellites, yaw),
-    into the int64 `out`, from a `Sample`'s arrays in that order. False, nothing meaningful
-    written, when lat/lon/alt or the velocity is not finite: the Python function raises then."""
+    """Vehicle i's HIL_GPS values in wire units (`WIRE_FIELDS`' order) into the int64 `out`, from
+    a `Sample`'s arrays in that order: lat/lon degE7, alt mm MSL; eph/epv cm as PX4 reads them,
+    vel cm/s (UINT16_MAX when unknown or past the type); vn/ve/vd cm/s saturated to INT16; cog
+    cdeg in [0, 35999] (UINT16_MAX when unknown); satellites at most 254 (255 means unknown);
+    yaw 0 (not available). Python's rounding (half to even), as pymavlink's callers use. False,
+    nothing meaningful written, when lat/lon/alt or the velocity is not finite (no wire value
+    says "unknown" for them). The link packs HIL_GPS from these (`sitl.link.hil`); pymavlink's
+    field arithmetic is the reference in the tests."""
     if not (np.isfinite(lat[i]) and np.isfinite(lon[i]) and np.isfinite(alt[i])):
         return False
     for j in range(3):
@@ -550,45 +559,24 @@ def wire_fields(fix_type, lat, lon, alt, eph, epv, speed, velocity, course, sate
 
 @njit
 def _wire_uint16(value, scale):
-    """`_uint16` compiled."""
+    """A non-negative reading in wire units, UINT16_MAX when unknown or not representable."""
     if not np.isfinite(value):
         return UINT16_MAX
     return min(round(value * scale), UINT16_MAX - 1)
 
 
-def _uint16(value: float, scale: float) -> int:
-    """A non-negative reading in wire units, UINT16_MAX when unknown or not representable."""
-    if not np.isfinite(value):
-        return UINT16_MAX
-    return int(min(round(value * scale), UINT16_MAX - 1))
-
-
-def _int16(value: float) -> int:
-    return max(-32768, min(32767, round(value * 100.0)))
-
-
 def to_mavlink_fields(sample: Sample, i: int) -> dict[str, Any]:
-    """HIL_GPS fields (pymavlink names and wire units) of vehicle i.
-
-    lat/lon degE7, alt mm MSL, eph/epv cm (as PX4 reads them; UINT16_MAX when unknown), vel and
-    vn/ve/vd cm/s, cog cdeg in [0, 35999] (UINT16_MAX when unknown), yaw 0 (not available).
-    """
-    course = float(sample.course_deg[i])
-    cog = UINT16_MAX if not np.isfinite(course) else round(course * 100.0) % 36000
-    return {
-        "time_usec": int(sample.time_us),
-        "fix_type": int(sample.fix_type[i]),
-        "lat": round(float(sample.lat_deg[i]) * 1e7),
-        "lon": round(float(sample.lon_deg[i]) * 1e7),
-        "alt": round(float(sample.alt_msl_m[i]) * 1e3),
-        "eph": _uint16(float(sample.eph_m[i]), 100.0),
-        "epv": _uint16(float(sample.epv_m[i]), 100.0),
-        "vel": _uint16(float(sample.ground_speed[i]), 100.0),
-        "vn": _int16(float(sample.velocity_ned[i, 0])),
-        "ve": _int16(float(sample.velocity_ned[i, 1])),
-        "vd": _int16(float(sample.velocity_ned[i, 2])),
-        "cog": cog,
-        "satellites_visible": int(min(sample.satellites[i], UINT8_MAX - 1)),
-        "id": int(sample.instance),
-        "yaw": 0,
-    }
+    """HIL_GPS fields of vehicle i by pymavlink's names, as `wire_fields` gives them; a clear
+    ValueError when its position or velocity is not finite (nothing can be sent for it)."""
+    out = np.zeros(len(WIRE_FIELDS), dtype=np.int64)
+    s = sample
+    if not wire_fields(s.fix_type, s.lat_deg, s.lon_deg, s.alt_msl_m, s.eph_m, s.epv_m, s.ground_speed,
+                       s.velocity_ned, s.course_deg, s.satellites, i, out):  # fmt: skip
+        raise ValueError(
+            f"GPS sample of vehicle {i} at t={s.time_us} µs has a non-finite (NaN or inf) position "
+            f"({s.lat_deg[i]}, {s.lon_deg[i]}, {s.alt_msl_m[i]}) or velocity {s.velocity_ned[i].tolist()}: not sent"
+        )
+    fields = dict(zip(WIRE_FIELDS, out.tolist(), strict=True))
+    fields["time_usec"] = int(s.time_us)
+    fields["id"] = int(s.instance)
+    return fields

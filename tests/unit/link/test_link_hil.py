@@ -9,6 +9,7 @@ gauss, hPa, °C; degE7, mm, cm/s, mG), packed by pymavlink on a twin link with t
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -22,6 +23,8 @@ from sitl.model.rigid_body import rotate_body_to_ned
 from sitl.sensors import gps as gps_module
 from sitl.sensors.suite import Readings
 from sitl.world import World
+
+UINT16_MAX = 65535  # the wire's "unknown" for eph, epv, vel and cog
 
 
 def _int16(x: float) -> int:
@@ -160,6 +163,34 @@ def _random_gps_sample(rng: np.random.Generator, n: int) -> gps_module.Sample:
     )
 
 
+def _uint16(value: float, scale: float) -> int:
+    return UINT16_MAX if not math.isfinite(value) else int(min(round(value * scale), UINT16_MAX - 1))
+
+
+def reference_gps_fields(sample: gps_module.Sample, i: int) -> dict[str, Any]:
+    """HIL_GPS's fields of vehicle i in Python arithmetic (Python's round, pymavlink's names): the
+    definition the compiled `gps.wire_fields` is checked against. Raises on a non-finite position
+    or velocity (`round(nan)`), as nothing can be sent for it."""
+    course = float(sample.course_deg[i])
+    return {
+        "time_usec": int(sample.time_us),
+        "fix_type": int(sample.fix_type[i]),
+        "lat": round(float(sample.lat_deg[i]) * 1e7),
+        "lon": round(float(sample.lon_deg[i]) * 1e7),
+        "alt": round(float(sample.alt_msl_m[i]) * 1e3),
+        "eph": _uint16(float(sample.eph_m[i]), 100.0),
+        "epv": _uint16(float(sample.epv_m[i]), 100.0),
+        "vel": _uint16(float(sample.ground_speed[i]), 100.0),
+        "vn": _int16(float(sample.velocity_ned[i, 0]) * 100.0),
+        "ve": _int16(float(sample.velocity_ned[i, 1]) * 100.0),
+        "vd": _int16(float(sample.velocity_ned[i, 2]) * 100.0),
+        "cog": UINT16_MAX if not math.isfinite(course) else round(course * 100.0) % 36000,
+        "satellites_visible": int(min(sample.satellites[i], 254)),
+        "id": int(sample.instance),
+        "yaw": 0,
+    }
+
+
 def test_the_compiled_hil_gps_equals_pymavlink_for_values_at_every_limit() -> None:
     rng = np.random.default_rng(5)
     fast, reference = Encoder(1, 51).mav, Encoder(1, 51)
@@ -168,11 +199,17 @@ def test_the_compiled_hil_gps_equals_pymavlink_for_values_at_every_limit() -> No
         for i in range(3):
             hil = HilEncoder(i)
             hil.absorb(Readings([None], [None], [None], gps=sample))
-            expected = reference.pack(mavlink.MAVLink_hil_gps_message(**gps_module.to_mavlink_fields(sample, i)))
+            fields = reference_gps_fields(sample, i)
+            assert gps_module.to_mavlink_fields(sample, i) == fields
+            expected = reference.pack(mavlink.MAVLink_hil_gps_message(**fields))
             assert hil.hil_gps(fast) == expected
     assert fast.seq == reference.mav.seq
     sample = _random_gps_sample(rng, 1)
-    sample.velocity_ned[0, 1] = np.nan  # the kernel declines; pymavlink's conversion refuses as before
+    sample.velocity_ned[0, 1] = np.nan  # the kernel declines; the conversion refuses, clearly
+    with pytest.raises(ValueError, match="NaN"):
+        reference_gps_fields(sample, 0)
+    with pytest.raises(ValueError, match="non-finite"):
+        gps_module.to_mavlink_fields(sample, 0)
     hil = HilEncoder(0)
     hil.absorb(Readings([None], [None], [None], gps=sample))
     with pytest.raises(ValueError, match="NaN"):
