@@ -366,9 +366,10 @@ def test_stall_is_diagnosed_and_lockstep_resumes(rig: Rig, caplog: pytest.LogCap
     fleet = rig.fleet(stall_timeout_s=0.2)
     d = rig.double(fleet)
     d.wait_sensors(100)
+    paused_at = len(d.sensors)
     d.pause()
-    time.sleep(0.05)
-    n = len(d.sensors)
+    n = d.wait_quiet()  # a reply already sent releases one more, on a loaded machine maybe late
+    assert n <= paused_at + 1, "the simulator kept stepping without a reply"
     waited_for = d.sensors[-1].msg.time_usec
     stats = fleet.servers[0].stats
     wait_for(lambda: stats.stalls >= 2, 30.0, "the stall reported after 0.2 s and again, at growing intervals")
@@ -462,8 +463,7 @@ def test_three_vehicles_are_independent(rig: Rig) -> None:
     assert imu[0] != imu[1] and imu[1] != imu[2] and imu[0] != imu[2], "each vehicle has its own noise"
 
     doubles[1].pause()  # one hung autopilot never holds the others
-    time.sleep(0.05)
-    held = len(doubles[1].sensors)
+    held = doubles[1].wait_quiet()
     counts = [len(d.sensors) for d in doubles]
     doubles[0].wait_sensors(counts[0] + 200)
     doubles[2].wait_sensors(counts[2] + 200)

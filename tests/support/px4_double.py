@@ -265,6 +265,20 @@ class Px4Double(ThreadedDouble):
             )
         return self.sensors[:n]
 
+    def wait_quiet(self, quiet_s: float = 0.3, timeout: float = 10.0) -> int:
+        """After `pause`: block until no HIL_SENSOR has arrived for `quiet_s` of wall time (the one
+        a reply already on its way released is in, however loaded the machine), and return how
+        many there are; ContractError if they keep coming for `timeout`."""
+        deadline = time.monotonic() + timeout
+        n, since = len(self.sensors), time.monotonic()
+        while time.monotonic() < deadline:
+            time.sleep(0.02)
+            if len(self.sensors) != n:
+                n, since = len(self.sensors), time.monotonic()
+            elif time.monotonic() - since >= quiet_s:
+                return n
+        raise ContractError(f"{self.name}: HIL_SENSOR still arriving {timeout} s after the pause ({n} so far)")
+
     def wait_more_sensors(self, n: int, timeout: float = 30.0) -> list[Received]:
         start = len(self.sensors)
         self.wait_sensors(start + n, timeout)
