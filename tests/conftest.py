@@ -3,6 +3,7 @@ a test imports them by module name (`from px4_double import Px4Double`, `from po
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 
@@ -24,6 +25,16 @@ def compiled_kernels() -> None:
     from sitl.warmup import warm_up
 
     warm_up()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def ctrl_c_reaches_children() -> None:
+    """The tests stop `sitl run` as a user does, with Ctrl-C (SIGINT). A suite started in the
+    background by a non-interactive shell inherits SIGINT ignored, and so would every child,
+    whose Python then installs no KeyboardInterrupt (it keeps an inherited ignore): the child
+    would never stop. Python's own handler here becomes the default disposition in a child."""
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session")
