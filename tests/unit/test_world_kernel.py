@@ -12,6 +12,11 @@ from sitl.env.wind import WindConfig
 from sitl.world import World
 
 
+def _arrays_of(sample: Any) -> list[np.ndarray]:
+    """A sensor sample's arrays (its slots that hold one), in slot order."""
+    return [getattr(sample, f) for f in sample.__slots__ if isinstance(getattr(sample, f), np.ndarray)]
+
+
 def _values(world: World) -> list[np.ndarray]:
     """Every number a step leaves: the state, the core's outputs, every sample's arrays."""
     r = world.readings
@@ -19,7 +24,7 @@ def _values(world: World) -> list[np.ndarray]:
     for group in (r.imu, r.baro, r.mag):
         for s in group:
             if s is not None:
-                out += [np.ravel(getattr(s, f)) for f in s.__slots__ if isinstance(getattr(s, f), np.ndarray)]
+                out += [np.ravel(a) for a in _arrays_of(s)]
                 out.append(np.array([s.time_us]))
     if r.gps is not None:
         out += [np.ravel(r.gps.lat_deg), np.ravel(r.gps.position_ned), np.ravel(r.gps.velocity_ned)]
@@ -103,13 +108,9 @@ def test_readings_built_late_or_never_are_the_samples_of_their_step() -> None:
                 np.testing.assert_array_equal(a, b)
             for group in (lazy.readings.baro, lazy.readings.mag):
                 if group[0] is not None and len(kept) < 8:
-                    kept.append((group[0], [np.copy(v) for v in vars_of(group[0])]))
+                    kept.append((group[0], [np.copy(v) for v in _arrays_of(group[0])]))
     assert lazy.compiled_steps > 500
     assert kept
     for sample, values in kept:  # 600 steps later: the arrays they were handed are unchanged
-        for a, b in zip(vars_of(sample), values, strict=True):
+        for a, b in zip(_arrays_of(sample), values, strict=True):
             np.testing.assert_array_equal(a, b)
-
-
-def vars_of(sample: Any) -> list[np.ndarray]:
-    return [getattr(sample, f) for f in sample.__slots__ if isinstance(getattr(sample, f), np.ndarray)]

@@ -76,7 +76,7 @@ def test_hil_frames_equal_pymavlink_over_a_flight(seed: int, arrays: bool) -> No
         gps = twin.readings.gps
         frame = hil.hil_gps(fast)
         if gps is not None:
-            assert frame == reference.pack(mavlink.MAVLink_hil_gps_message(**gps_module.to_mavlink_fields(gps, 0)))
+            assert frame == reference.pack(mavlink.MAVLink_hil_gps_message(**reference_gps_fields(gps, 0)))
             gps_frames += 1
         if step % 3 == 0:
             truth = world.last_truth
