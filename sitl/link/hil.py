@@ -56,6 +56,7 @@ class HilEncoder:
         self._own_mag = np.zeros((i + 1, 3))  # gauss
         self._imu, self._baro, self._mag = self._own_imu, self._own_baro, self._own_mag
         self._diff = 0.0
+        self._settings = np.array([i, 0.0])  # the pair packer's constants: vehicle index, `_diff`
         self._fields = 0
         self._gps: gps_module.Sample | None = None
         self._range: range_module.Sample | None = None
@@ -126,7 +127,7 @@ class HilEncoder:
         airspeed: airspeed_module.Sample | None,
     ) -> None:
         if airspeed is not None:
-            self._diff = float(airspeed.differential_pressure_hpa[self.i])
+            self._diff = self._settings[1] = float(airspeed.differential_pressure_hpa[self.i])
             self._fields |= DIFF_PRESSURE
         if gps is not None:
             self._gps = gps
@@ -220,39 +221,53 @@ class HilEncoder:
         self._pack_pair(mavlink.MAVLink(None), truth, 0.0, False, 0)
 
     def _pack_pair(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool, fields: int) -> int:
-        if self._pair_rows is None or self._pair_rows.arrays[3] is not truth.attitude:  # new truth arrays
+        rows = self._pair_rows
+        if rows is None or rows.arrays[3] is not truth.attitude:  # new truth arrays
             home = truth.home
-            self._pair_rows = ArrayTable(
+            rows = self._pair_rows = ArrayTable(
                 [self._pair_buf, self._truth_frame.layout.table, self._sensor_frame.layout.table, truth.attitude,
-                 truth.body_rate, truth.position, truth.velocity, truth.specific_force, home.ecef, home.ned_from_ecef],
+                 truth.body_rate, truth.position, truth.velocity, truth.specific_force, home.ecef, home.ned_from_ecef,
+                 truth.wind, self._imu, self._baro, self._mag, self._settings],
                 PAIR_LAYOUT,
             )  # fmt: skip
-        return _truth_and_sensor(
-            self._pair_rows.table, truth.wind, self._imu, self._mag, self._baro, link.seq, link.srcSystem,
-            link.srcComponent, truth_due, self.i, gravity, truth.time_us, fields, self._diff,
-        )  # fmt: skip
+        arrays = rows.arrays  # the samples' arrays change rarely (a Python-route step), the wind with its model
+        if arrays[10] is not truth.wind:
+            rows.replace(10, truth.wind)
+        if arrays[11] is not self._imu:
+            rows.replace(11, self._imu)
+        if arrays[12] is not self._baro:
+            rows.replace(12, self._baro)
+        if arrays[13] is not self._mag:
+            rows.replace(13, self._mag)
+        return _truth_and_sensor(rows.table, link.seq, link.srcSystem, link.srcComponent, truth_due, gravity,
+                                 truth.time_us, fields)  # fmt: skip
 
     def _one_by_one(self, link: mavlink.MAVLink, truth: Truth, gravity: float, truth_due: bool) -> bytes:
         truth_frame = self.hil_state_quaternion(link, truth, gravity) if truth_due else b""
         return truth_frame + (self.hil_sensor(link, truth.time_us) or b"")
 
 
-# `_truth_and_sensor`'s long-lived arrays (`ArrayTable` rows): the frame buffer, the two frames'
-# layouts, the truth's attitude, body rate, position, velocity and specific force, home (ECEF, rotation)
+# `_truth_and_sensor`'s arrays (`ArrayTable` rows): the frame buffer, the two frames' layouts, the
+# truth's attitude, body rate, position, velocity and specific force, home (ECEF, rotation), the
+# wind, the last IMU, baro and magnetometer samples' arrays, the constants (vehicle index, differential pressure)
 PAIR_LAYOUT: tuple[tuple[type, int], ...] = (
     (np.uint8, 1), (np.int64, 2), (np.int64, 2), (np.float64, 2), (np.float64, 2), (np.float64, 2), (np.float64, 2),
-    (np.float64, 2), (np.float64, 1), (np.float64, 2),
+    (np.float64, 2), (np.float64, 1), (np.float64, 2), (np.float64, 2), (np.float64, 3), (np.float64, 2),
+    (np.float64, 2), (np.float64, 1),
 )  # fmt: skip
 
 
 @njit
-def _truth_and_sensor(rows, wind, imu, mag, baro, seq, system, component, truth_due, i, gravity, time_us, fields,
-                      diff):  # fmt: skip
+def _truth_and_sensor(rows, seq, system, component, truth_due, gravity, time_us, fields):
     """`HilEncoder.truth_and_sensor`'s frames into the buffer of `rows` (`PAIR_LAYOUT`):
     HIL_STATE_QUATERNION (when due) with sequence `seq`, then HIL_SENSOR (when `fields`) with the
     next, vehicle i's row of the sensors' output arrays (`HilEncoder.absorb`); their total length,
     or −1 when either refused a value (nothing is taken as sent then)."""
     out = view(rows, 0, uint8, 1)
+    settings = view(rows, 14, float64, 1)
+    i, diff = np.int64(settings[0]), settings[1]
+    wind, imu = view(rows, 10, float64, 2), view(rows, 11, float64, 3)
+    baro, mag = view(rows, 12, float64, 2), view(rows, 13, float64, 2)
     n = 0
     if truth_due:
         floats = np.empty(3)
