@@ -305,11 +305,11 @@ class CompiledStep:
         mag_due = t >= mag.schedule.next_us
         if mag_due and not mag.field_current(t):
             return None
-        mag_in = mag.kernel_arguments(world.last_truth)
-        if mag_in is None:  # no field looked up yet (a plan is made after the first lookup)
+        field = mag.wmm_ned
+        if field is None:  # no field looked up yet (a plan is made after the first lookup)
             return None
-        if not table.holds(world_kernel.MAG_FIELD, mag_in[1]):  # a new field was looked up
-            table.replace(world_kernel.MAG_FIELD, mag_in[1])
+        if table.arrays[world_kernel.MAG_FIELD] is not field:  # a new field was looked up
+            table.replace(world_kernel.MAG_FIELD, field)
         imu, baro = self.imu, self.baro
         buffers, handed = self.buffers, self.handed
         due = 0

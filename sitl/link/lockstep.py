@@ -270,7 +270,7 @@ class VehicleServer:
         with the same effects as the splitter and `_handle`; anything else goes through both."""
         if decoder.verify is None and not decoder.buffered:
             status, time_usec, mode = wire.take_hil_actuator_controls(
-                data, self._frame_controls, self._controls, self.world.time_us
+                data, wire.HIL_ACTUATOR_CONTROLS_TABLE, self._frame_controls, self._controls, self.world.sim.time_us
             )
             if status != wire.NOT_ONE_FRAME:
                 decoder.received += 1

@@ -708,7 +708,17 @@ TAKEN, FUTURE, NON_FINITE, NOT_ONE_FRAME = 0, 1, 2, 3
 
 
 @njit
-def _take_hil_actuator_controls(data: Any, table: Any, controls: Any, held: Any, now_us: int) -> tuple[int, Any, int]:
+def take_hil_actuator_controls(data: Any, table: Any, controls: Any, held: Any, now_us: int) -> tuple[int, Any, int]:
+    """The lockstep loop's usual read in one call: when `data` is exactly one whole unsigned
+    MAVLink 2 HIL_ACTUATOR_CONTROLS frame whose CRC holds — what the hardened splitter
+    (`sitl.link.mavlink.Decoder`), starting empty and with no verifier, would frame and pass as
+    that one message — its 16 controls go to `controls` and, unless its `time_usec` is after
+    `now_us` (FUTURE) or one of the first len(held) controls is not finite (NON_FINITE), to `held`
+    too (TAKEN). `table` is `HIL_ACTUATOR_CONTROLS_TABLE`. Returns (status, time_usec as a
+    uint64, mode); NOT_ONE_FRAME (nothing written to `held`) for any other bytes, which the caller
+    gives to the splitter, so every refusal is still counted there (and, whatever the bytes, when
+    `held` is longer than the message's 16 controls). A kernel the caller calls itself: a Python
+    wrapper would cost as much as the work."""
     n = len(data)
     if n < HEADER_V2 + CRC_LEN or data[0] != MAGIC_V2 or data[2] != 0 or held.shape[0] > controls.shape[0]:
         return NOT_ONE_FRAME, np.uint64(0), 0
@@ -726,19 +736,6 @@ def _take_hil_actuator_controls(data: Any, table: Any, controls: Any, held: Any,
     for j in range(held.shape[0]):
         held[j] = controls[j]
     return TAKEN, time_usec, mode
-
-
-def take_hil_actuator_controls(data: bytes, controls: Array, held: Array, now_us: int) -> tuple[int, int, int]:
-    """The lockstep loop's usual read in one call: when `data` is exactly one whole unsigned
-    MAVLink 2 HIL_ACTUATOR_CONTROLS frame whose CRC holds — what the hardened splitter
-    (`sitl.link.mavlink.Decoder`), starting empty and with no verifier, would frame and pass as
-    that one message — its 16 controls go to `controls` and, unless its `time_usec` is after
-    `now_us` (FUTURE) or one of the first len(held) controls is not finite (NON_FINITE), to `held`
-    too (TAKEN). Returns (status, time_usec, mode); NOT_ONE_FRAME (nothing written to `held`) for
-    any other bytes, which the caller gives to the splitter, so every refusal is still counted there
-    (and, whatever the bytes, when `held` is longer than the message's 16 controls)."""
-    status, time_usec, mode = _take_hil_actuator_controls(data, _HAC.table, controls, held, now_us)
-    return status, int(time_usec), mode
 
 
 class FrameError(ValueError):
@@ -764,6 +761,7 @@ class HilActuatorControls(NamedTuple):
 HIL_ACTUATOR_CONTROLS = mavlink.MAVLINK_MSG_ID_HIL_ACTUATOR_CONTROLS
 _HAC = layout(mavlink.MAVLink_hil_actuator_controls_message)
 _HAC_CONTROLS = dict(_HAC.fields)["controls"]
+HIL_ACTUATOR_CONTROLS_TABLE = _HAC.table  # its fields' layout, `take_hil_actuator_controls`' `table`
 if [name for name, _ in _HAC.fields] != ["time_usec", "controls", "mode", "flags"]:  # the kernel's slot order
     raise ImportError(f"pymavlink's HIL_ACTUATOR_CONTROLS fields changed: {_HAC.fields}")
 
@@ -799,7 +797,7 @@ def warm_up() -> None:
     frame = mavlink.MAVLink_hil_actuator_controls_message(0, [0.0] * 16, 0, 0).pack(mavlink.MAVLink(None))
     unpack_hil_actuator_controls(bytearray(frame))
     unpack_hil_actuator_controls(bytes(frame))
-    take_hil_actuator_controls(bytes(frame), np.zeros(_HAC_CONTROLS), np.zeros(4), 0)
+    take_hil_actuator_controls(bytes(frame), _HAC.table, np.zeros(_HAC_CONTROLS), np.zeros(4), 0)
     FramePacker(mavlink.MAVLink_attitude_message).pack_fields(mavlink.MAVLink(None), 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 

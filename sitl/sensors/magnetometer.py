@@ -74,7 +74,7 @@ class Magnetometer(Sensor):
         self.model = model or MagneticField()
         self._noise = NoiseBank(streams, [(self.name, instance, channel) for channel in CHANNELS], 3)
         self.bias = np.zeros((count, 3))  # Gauss–Markov bias, G, advanced in place
-        self._field_ned: np.ndarray | None = None
+        self.wmm_ned: np.ndarray | None = None  # the field last looked up (N, 3) G NED; None before the first
         dt = self.schedule.period_s  # fixed: the coefficients are computed once
         phi, gain = gauss_markov_coefficients(config.random_walk, config.bias_tau_s, dt)
         # [φ, gain x, gain y, gain z, σ, hard iron x, y, z]
@@ -85,25 +85,25 @@ class Magnetometer(Sensor):
 
     def field_ned(self, truth: Truth) -> np.ndarray:
         """WMM field (N, 3) gauss, NED, refreshed every `field_update_s` of sim time."""
-        if self._field_ned is None or truth.time_us >= self._field_due_us:
+        if self.wmm_ned is None or truth.time_us >= self._field_due_us:
             lat, lon, alt = ned_to_geodetic(truth.position, truth.home)
-            self._field_ned = np.asarray(self.model.ned_gauss(lat, lon, alt), dtype=float).reshape(-1, 3)
+            self.wmm_ned = np.asarray(self.model.ned_gauss(lat, lon, alt), dtype=float).reshape(-1, 3)
             self._arguments = None  # kernel_arguments' tuple holds the old field
             self._field_due_us = truth.time_us + round(self.config.field_update_s * 1e6)
-        return self._field_ned
+        return self.wmm_ned
 
     def field_current(self, time_us: int) -> bool:
         """Whether a sample at `time_us` would use the field already looked up (no WMM refresh due)."""
-        return self._field_ned is not None and time_us < self._field_due_us
+        return self.wmm_ned is not None and time_us < self._field_due_us
 
     def kernel_arguments(self, truth: Truth) -> tuple[Any, ...] | None:
         """`measure_rows`' inputs but `out` and the row bounds, for a caller that takes the sample
         inside its own kernel (`sitl.world_kernel`) while `field_current`; None before the first
         field lookup. Views of live arrays, the same tuple until the field is looked up again."""
-        if self._field_ned is None:
+        if self.wmm_ned is None:
             return None
         if self._arguments is None or self._arguments[0] is not truth.attitude:
-            self._arguments = (truth.attitude, self._field_ned, self.bias, self._coef, self._noise.rows)
+            self._arguments = (truth.attitude, self.wmm_ned, self.bias, self._coef, self._noise.rows)
         return self._arguments
 
     def output(self) -> np.ndarray:

@@ -432,7 +432,9 @@ def test_take_hil_actuator_controls_takes_exactly_the_one_frame_reads_the_splitt
             and not decoder.buffered and piece[0] == 0xFD and piece[2] == 0
         )  # fmt: skip
         controls, held = np.full(16, -1.0), np.full(4, -2.0)
-        status, time_usec, mode = wire.take_hil_actuator_controls(piece, controls, held, now_us)
+        status, time_usec, mode = wire.take_hil_actuator_controls(
+            piece, wire.HIL_ACTUATOR_CONTROLS_TABLE, controls, held, now_us
+        )
         statuses[status] = statuses.get(status, 0) + 1
         if not one:
             assert status == wire.NOT_ONE_FRAME, piece.hex()
