@@ -145,11 +145,16 @@ def _crc_byte(crc: Any, byte: Any) -> Any:
     return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
 
 
+# the byte update is linear: crc' = (crc >> 8) ^ T[(crc ^ byte) & 0xFF], T[x] the update of 0 by x
+CRC_TABLE = np.array([_crc_byte.py_func(0, x) for x in range(256)], dtype=np.int64)
+
+
 @njit
 def x25crc(data: Any, start: Any, stop: Any, crc: Any = 0xFFFF) -> Any:
-    """CRC-16/MCRF4XX ("X.25" in MAVLink) of data[start:stop], continued from `crc`."""
+    """CRC-16/MCRF4XX ("X.25" in MAVLink) of data[start:stop], continued from `crc`; a table
+    lookup per byte (`CRC_TABLE`) instead of `_crc_byte`'s five shifts."""
     for k in range(start, stop):
-        crc = _crc_byte(crc, np.int64(data[k]))
+        crc = (crc >> 8) ^ CRC_TABLE[(crc ^ np.int64(data[k])) & 0xFF]
     return crc
 
 
