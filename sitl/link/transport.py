@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import contextlib
 import math
-import select
 import socket
-import time
+import struct
 from typing import Protocol
 
 from sitl.address import LOCALHOST, host_port
@@ -36,50 +35,39 @@ class Peer(Protocol):
 class TcpPeer:
     """An accepted (or connected) TCP stream.
 
-    The socket stays non-blocking and every wait is a `poll` with its own timeout: a socket
-    timeout would cost an ioctl per change (send's 5 s, recv's own) and a poll before every send.
-    Per lockstep step that is one send, one poll and one recv."""
+    The socket blocks, with the kernel's own timeouts (SO_RCVTIMEO, SO_SNDTIMEO): a lockstep step
+    is then one `recv` and one `send` system call, where a non-blocking socket needs a `poll`
+    before its `recv` (Python's own socket timeouts poll too). The receive timeout is set again
+    only when a caller asks for a different one; a zero timeout reads without waiting."""
 
     def __init__(self, sock: socket.socket, label: str) -> None:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        sock.setblocking(False)
+        sock.setblocking(True)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDTIMEO, _timeval(SEND_TIMEOUT_S))
         self.sock = sock
         self.label = label
-        self._readable = select.poll()
-        self._readable.register(sock, select.POLLIN)
+        self._timeout: float | None = None  # SO_RCVTIMEO as last set (None: not yet)
 
     def send(self, data: bytes) -> None:
+        """All of `data`, or PeerGoneError when the peer takes none of it for SEND_TIMEOUT_S."""
         try:
-            sent = self.sock.send(data)
-        except BlockingIOError:
-            sent = 0
+            self.sock.sendall(data)
+        except BlockingIOError:  # SO_SNDTIMEO: a reader that stopped reading
+            raise PeerGoneError(f"{self.label}: send failed (timed out)") from None
         except OSError as e:
             raise PeerGoneError(f"{self.label}: send failed ({e})") from None
-        if sent < len(data):
-            self._send_rest(memoryview(data)[sent:])
-
-    def _send_rest(self, rest: memoryview) -> None:
-        """The rest of a frame the socket's buffer did not take at once, within SEND_TIMEOUT_S."""
-        deadline = time.monotonic() + SEND_TIMEOUT_S
-        writable = select.poll()
-        writable.register(self.sock, select.POLLOUT)
-        while rest:
-            left = deadline - time.monotonic()
-            if left <= 0 or not writable.poll(math.ceil(left * 1000)):
-                raise PeerGoneError(f"{self.label}: send failed (timed out)")
-            try:
-                rest = rest[self.sock.send(rest) :]
-            except BlockingIOError:
-                continue
-            except OSError as e:
-                raise PeerGoneError(f"{self.label}: send failed ({e})") from None
 
     def recv(self, timeout: float) -> bytes:
-        if not self._readable.poll(math.ceil(max(0.0, timeout) * 1000)):
-            return b""
+        flags = 0
+        if timeout > 0:
+            if timeout != self._timeout:
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO, _timeval(timeout))
+                self._timeout = timeout
+        else:
+            flags = socket.MSG_DONTWAIT
         try:
-            data = self.sock.recv(65536)
-        except BlockingIOError:
+            data = self.sock.recv(65536, flags)
+        except BlockingIOError:  # nothing within the timeout
             return b""
         except OSError as e:
             raise PeerGoneError(f"{self.label}: receive failed ({e})") from None
@@ -90,6 +78,12 @@ class TcpPeer:
     def close(self) -> None:
         with contextlib.suppress(OSError):
             self.sock.close()
+
+
+def _timeval(seconds: float) -> bytes:
+    """A `struct timeval` for SO_RCVTIMEO / SO_SNDTIMEO (whole µs, at least 1: 0 would mean never)."""
+    whole = max(1, math.ceil(seconds * 1e6))
+    return struct.pack("@ll", whole // 1_000_000, whole % 1_000_000)
 
 
 class UdpPeer:

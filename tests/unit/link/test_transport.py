@@ -1,10 +1,12 @@
-"""The TCP peer on its non-blocking socket: whole frames out whatever the socket buffer takes at
-once, a bounded wait for a reader that stopped reading, and recv's timeout and end of stream."""
+"""The TCP peer on its blocking socket with the kernel's timeouts: whole frames out whatever the
+socket buffer takes at once, a bounded wait for a reader that stopped reading, and recv's timeout
+(kept while it does not change, none for zero) and end of stream."""
 
 from __future__ import annotations
 
 import socket
 import threading
+import time
 
 import pytest
 
@@ -61,3 +63,21 @@ def test_recv_waits_at_most_its_timeout_and_tells_a_closed_peer() -> None:
     with pytest.raises(PeerGoneError, match="closed by the peer"):
         peer.recv(5.0)
     peer.close()
+
+
+def test_a_changed_timeout_holds_and_zero_never_waits() -> None:
+    """After a read under a 30 s timeout (the kernel's, kept while it does not change), a 0.2 s read
+    waits 0.2 s, not 30, and a zero-timeout read returns at once (SO_RCVTIMEO 0 means forever)."""
+    peer, client = connected_pair()
+    client.sendall(b"a")
+    assert peer.recv(30.0) == b"a"  # there already: no wait, and the socket's timeout is now 30 s
+    started = time.monotonic()
+    assert peer.recv(0.2) == b""
+    assert 0.2 <= time.monotonic() - started < 10.0
+    client.sendall(b"b")
+    assert peer.recv(30.0) == b"b"
+    started = time.monotonic()
+    assert peer.recv(0.0) == b""
+    assert time.monotonic() - started < 10.0
+    peer.close()
+    client.close()
