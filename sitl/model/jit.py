@@ -126,3 +126,10 @@ _OPTIONS: dict[str, Any] = {"cache": cache_dir() is not None, "fastmath": False,
 def njit(fn: F) -> F:
     """Compile a scalar helper or kernel with the core's options."""
     return numba.njit(**_OPTIONS)(fn)  # type: ignore[no-any-return]
+
+
+def njit_inlined(fn: F) -> F:
+    """`njit` for a small helper that numba inlines into every kernel calling it (`inline="always"`):
+    for the few called so often per vehicle that the call, and the state it forces through memory,
+    cost more than the work (a noise draw). Each caller compiles it again: keep such helpers few."""
+    return numba.njit(inline="always", **_OPTIONS)(fn)  # type: ignore[no-any-return]
