@@ -94,10 +94,8 @@ def next_double(row):
 
 
 @njit_inlined
-def standard_normal(row):
-    """One N(0, 1) draw, NumPy's ziggurat (`random_standard_normal`) step for step: the usual
-    case (the candidate inside its layer's box, 98.8 %) here, inlined into the caller; the rest in
-    `_ziggurat_rest`, compiled once."""
+def _candidate(row):
+    """One ziggurat candidate from the next draw: (its layer, its magnitude bits, x)."""
     r = next_uint64(row)
     idx = r & U255
     r = r >> U8
@@ -105,6 +103,15 @@ def standard_normal(row):
     x = float(rabs) * WI_DOUBLE[idx]
     if r & U1:
         x = -x
+    return idx, rabs, x
+
+
+@njit_inlined
+def standard_normal(row):
+    """One N(0, 1) draw, NumPy's ziggurat (`random_standard_normal`) step for step: the usual
+    case (the candidate inside its layer's box, 98.8 %) here, inlined into the caller; the rest in
+    `_ziggurat_rest`, compiled once."""
+    idx, rabs, x = _candidate(row)
     if rabs < KI_DOUBLE[idx]:
         return x
     return _ziggurat_rest(row, idx, rabs, x)
@@ -125,13 +132,7 @@ def _ziggurat_rest(row, idx, rabs, x):
                     return ZIGGURAT_NOR_R + xx
         elif (FI_DOUBLE[idx - U1] - FI_DOUBLE[idx]) * next_double(row) + FI_DOUBLE[idx] < np.exp(-0.5 * x * x):
             return x
-        r = next_uint64(row)
-        idx = r & U255
-        r = r >> U8
-        rabs = (r >> U1) & MANTISSA52
-        x = float(rabs) * WI_DOUBLE[idx]
-        if r & U1:
-            x = -x
+        idx, rabs, x = _candidate(row)
         if rabs < KI_DOUBLE[idx]:
             return x
 
