@@ -73,7 +73,7 @@ def test_a_changed_timeout_holds_and_zero_never_waits() -> None:
     assert peer.recv(30.0) == b"a"  # there already: no wait, and the socket's timeout is now 30 s
     started = time.monotonic()
     assert peer.recv(0.2) == b""
-    assert 0.2 <= time.monotonic() - started < 10.0
+    assert 0.15 <= time.monotonic() - started < 10.0  # the kernel counts in clock ticks (HZ): a tick early at most
     client.sendall(b"b")
     assert peer.recv(30.0) == b"b"
     started = time.monotonic()
