@@ -146,7 +146,7 @@ def _crc_byte(crc: Any, byte: Any) -> Any:
 
 
 # the byte update is linear: crc' = (crc >> 8) ^ T[(crc ^ byte) & 0xFF], T[x] the update of 0 by x
-CRC_TABLE = np.array([_crc_byte.py_func(0, x) for x in range(256)], dtype=np.int64)
+CRC_TABLE = np.array([_crc_byte.py_func(0, x) for x in range(256)], dtype=np.int64)  # type: ignore[attr-defined]
 
 
 @njit
