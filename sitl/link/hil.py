@@ -55,8 +55,7 @@ class HilEncoder:
         self._own_baro = np.zeros((3, i + 1))  # pressure Pa, pressure altitude m, temperature °C
         self._own_mag = np.zeros((i + 1, 3))  # gauss
         self._imu, self._baro, self._mag = self._own_imu, self._own_baro, self._own_mag
-        self._diff = 0.0
-        self._settings = np.array([i, 0.0])  # the pair packer's constants: vehicle index, `_diff`
+        self._settings = np.array([i, 0.0])  # vehicle index, last differential pressure hPa (the pair's constants)
         self._fields = 0
         self._gps: gps_module.Sample | None = None
         self._range: range_module.Sample | None = None
@@ -127,7 +126,7 @@ class HilEncoder:
         airspeed: airspeed_module.Sample | None,
     ) -> None:
         if airspeed is not None:
-            self._diff = self._settings[1] = float(airspeed.differential_pressure_hpa[self.i])
+            self._settings[1] = airspeed.differential_pressure_hpa[self.i]
             self._fields |= DIFF_PRESSURE
         if gps is not None:
             self._gps = gps
@@ -143,7 +142,7 @@ class HilEncoder:
             return None
         i, imu, baro = self.i, self._imu, self._baro
         return self._sensor_frame.pack(
-            link, time_us, imu[0, i], imu[1, i], self._mag[i], float(baro[0, i]) / 100.0, self._diff,
+            link, time_us, imu[0, i], imu[1, i], self._mag[i], float(baro[0, i]) / 100.0, float(self._settings[1]),
             float(baro[1, i]), float(baro[2, i]), fields, 0,
         )  # fmt: skip
 

@@ -138,23 +138,28 @@ def layout(message_class: type) -> Layout:
 # ---- compiled pieces -----------------------------------------------------------------------
 
 
-@njit
-def _crc_byte(crc: Any, byte: Any) -> Any:
+def _crc_update(crc: int, byte: int) -> int:
+    """MAVLink's X.25 byte update as its reference code writes it (`crc_accumulate`)."""
     tmp = (byte ^ (crc & 0xFF)) & 0xFF
     tmp = (tmp ^ (tmp << 4)) & 0xFF
     return ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
 
 
-# the byte update is linear: crc' = (crc >> 8) ^ T[(crc ^ byte) & 0xFF], T[x] the update of 0 by x
-CRC_TABLE = np.array([_crc_byte.py_func(0, x) for x in range(256)], dtype=np.int64)  # type: ignore[attr-defined]
+# the update is linear: crc' = (crc >> 8) ^ T[(crc ^ byte) & 0xFF], T[x] the update of 0 by x
+CRC_TABLE = np.array([_crc_update(0, x) for x in range(256)], dtype=np.int64)
+
+
+@njit
+def _crc_byte(crc: Any, byte: Any) -> Any:
+    """`_crc_update` by one table lookup (`CRC_TABLE`) instead of its five shifts."""
+    return (crc >> 8) ^ CRC_TABLE[(crc ^ byte) & 0xFF]
 
 
 @njit
 def x25crc(data: Any, start: Any, stop: Any, crc: Any = 0xFFFF) -> Any:
-    """CRC-16/MCRF4XX ("X.25" in MAVLink) of data[start:stop], continued from `crc`; a table
-    lookup per byte (`CRC_TABLE`) instead of `_crc_byte`'s five shifts."""
+    """CRC-16/MCRF4XX ("X.25" in MAVLink) of data[start:stop], continued from `crc`."""
     for k in range(start, stop):
-        crc = (crc >> 8) ^ CRC_TABLE[(crc ^ np.int64(data[k])) & 0xFF]
+        crc = _crc_byte(crc, np.int64(data[k]))
     return crc
 
 
