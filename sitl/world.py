@@ -280,9 +280,10 @@ class CompiledStep:
     def step(self, world: World, actuators: Any, rotor_speeds: Any, wind: Any, density: Any) -> SampleArrays | None:
         """Take `World.step`'s step in one kernel call and return its samples; None (nothing done)
         when this step needs the Python route: a command that is not a float64 array of the held
-        shape, or (C,) for one vehicle (the route that converts it or says what is wrong), a
-        magnetic-field lookup due. The plan is for the simulation's current state arrays
-        (`World.step` makes a new one after a reset from outside the world)."""
+        shape, or (C,) for one vehicle (the route that converts it or says what is wrong). A
+        magnetometer sample whose field lookup is due is taken after the kernel (the lookup is at
+        the stepped position). The plan is for the simulation's current state arrays (`World.step`
+        makes a new one after a reset from outside the world)."""
         sim = world.sim
         if rotor_speeds is None:
             kind, commands = ACTUATORS, actuators
@@ -302,9 +303,6 @@ class CompiledStep:
             commands = commands[None, :]  # one vehicle's (C,) command: as `Simulation.step` takes it
         t = sim.time_us + sim.dt_us
         mag = self.mag
-        mag_due = t >= mag.schedule.next_us
-        if mag_due and not mag.field_current(t):
-            return None
         field = mag.wmm_ned
         if field is None:  # no field looked up yet (a plan is made after the first lookup)
             return None
@@ -321,8 +319,12 @@ class CompiledStep:
             due |= world_kernel.BARO
             if handed[1]:
                 buffers[1], handed[1] = baro.output(), False
-        if mag_due and mag.schedule.due(t):
-            due |= world_kernel.MAG
+        mag_late = False  # a field lookup due: the sample after the step, at the new position
+        if t >= mag.schedule.next_us and mag.schedule.due(t):
+            if mag.field_current(t):
+                due |= world_kernel.MAG
+            else:
+                mag_late = True
             if handed[2]:
                 buffers[2], handed[2] = mag.output(), False
         imu_out, baro_out, mag_out = buffers  # a sensor not due is handed its array unwritten
@@ -335,11 +337,13 @@ class CompiledStep:
         sim.commit(commands, kind, refused)
         self.steps += 1
         truth = world.last_truth = world.truth()
+        if mag_late:  # the lookup's new field reaches the table at the next step
+            mag.measure(truth, mag_out)
         self.last_us = t
         sampled = (
             imu_out if due & world_kernel.IMU else None,
             baro_out if due & world_kernel.BARO else None,
-            mag_out if due & world_kernel.MAG else None,
+            mag_out if due & world_kernel.MAG or mag_late else None,
             *self.suite.update_others(truth),
         )
         self.last = samples = tuple.__new__(SampleArrays, sampled)  # NamedTuple's own __new__ costs twice this

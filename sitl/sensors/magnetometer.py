@@ -118,12 +118,18 @@ class Magnetometer(Sensor):
         if truth.time_us < self.schedule.next_us or not self.schedule.due(truth.time_us):
             return None
         value = self.output()
-        args = (truth.attitude, self.field_ned(truth), self.bias, self._coef, self._noise.rows, value)
+        self.measure(truth, value)
+        return self.sample(truth.time_us, value)
+
+    def measure(self, truth: Truth, out: np.ndarray) -> None:
+        """One sample of `truth` into `out` (from `output`), the field looked up first when its
+        refresh is due; the schedule is the caller's (`update`, or a compiled step that takes
+        this one sample outside its kernel because the lookup needs the new position)."""
+        args = (truth.attitude, self.field_ned(truth), self.bias, self._coef, self._noise.rows, out)
         if self.count < PARALLEL_THRESHOLD:
             _measure(*args)
         else:
             over_rows(measure_rows, self.count, *args)
-        return self.sample(truth.time_us, value)
 
 
 @njit

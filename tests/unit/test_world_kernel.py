@@ -62,7 +62,7 @@ def test_the_compiled_step_gives_the_python_routes_bits(count: int) -> None:
     compiled, refused, taken = _fly(True, count, steps, environment=env)
     python, refused_python, none = _fly(False, count, steps, environment=env)
     assert none == 0
-    # most steps take the kernel: not the converted commands (1 in 11), the field lookups (1 s);
+    # most steps take the kernel (the field lookups' too): not the converted commands (1 in 11);
     # counted since the outside reset, which made a new plan
     assert taken >= (steps - 251) * 0.85
     assert refused == refused_python and sum(refused.values()) == 1
@@ -96,7 +96,7 @@ def test_readings_built_late_or_never_are_the_samples_of_their_step() -> None:
         taken = lazy.compiled_steps
         lazy.advance(actuators=hover)
         eager.step(actuators=hover)
-        arrays = lazy.sample_arrays  # None at a Python-route step (a field lookup, once a second)
+        arrays = lazy.sample_arrays  # None at a Python-route step
         assert eager.sample_arrays is None and (arrays is None) == (lazy.compiled_steps == taken)
         if arrays is not None and arrays.imu is not None:  # the arrays the kernel wrote are this step's samples' values
             np.testing.assert_array_equal(arrays.imu[0], eager.readings.imu[0].accel)

@@ -103,7 +103,7 @@ def test_hil_frames_equal_pymavlink_over_a_flight(seed: int, arrays: bool) -> No
             assert frame == reference.pack(msg)
             sensors += 1
     assert sensors == 1000 and truths == 334 and gps_frames == 40
-    assert from_arrays >= 995 if arrays else from_arrays == 0  # all but the field lookups' steps (1 s)
+    assert from_arrays == (1000 if arrays else 0)  # every step, the field lookups' too (1 s)
 
 
 @pytest.mark.parametrize("signed", [False, True])
