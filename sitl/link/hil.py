@@ -64,10 +64,12 @@ class HilEncoder:
         self._gps_frame = wire.HilGpsFrame()
         self._truth_frame = wire.HilStateQuaternionFrame()
         self._pair_buf = np.zeros(2 * 280, dtype=np.uint8)  # two MAVLink 2 frames at most
+        self._pair_bytes = memoryview(self._pair_buf)  # its frames copied out without an array slice
         self._truth_floats = np.zeros(3)  # rollspeed, pitchspeed, yawspeed
         self._truth_ints = np.zeros(11, dtype=np.int64)  # lat … zacc, in HIL_STATE_QUATERNION's order
         self._gps_fields = np.zeros(13, dtype=np.int64)  # HIL_GPS's values, `gps.wire_fields`' order
         self._gps_buf = np.zeros(280, dtype=np.uint8)  # one MAVLink 2 frame at most
+        self._gps_bytes = memoryview(self._gps_buf)
         self._pair_rows: ArrayTable | None = None  # the pair packer's arrays, for the truth's arrays
 
     @property
@@ -163,7 +165,7 @@ class HilEncoder:
             )  # fmt: skip
             if n > 0:
                 link.seq = (seq + 1) & 0xFF
-                return self._gps_buf[:n].tobytes()
+                return self._gps_bytes[:n].tobytes()
         return self._gps_frame.pack(link, **gps_module.to_mavlink_fields(sample, self.i))
 
     def distance_sensor(self, time_us: int) -> mavlink.MAVLink_distance_sensor_message | None:
@@ -212,7 +214,7 @@ class HilEncoder:
             return self._one_by_one(link, truth, gravity, truth_due)
         self._fields = 0
         link.seq = (seq + truth_due + (fields != 0)) & 0xFF
-        return self._pair_buf[:n].tobytes()
+        return self._pair_bytes[:n].tobytes()
 
     def warm(self, truth: Truth) -> None:
         """Compile (or load) `truth_and_sensor`'s kernel for this truth's arrays now, before a clock

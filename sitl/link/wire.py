@@ -146,7 +146,20 @@ def _crc_update(crc: int, byte: int) -> int:
 
 
 # the update is linear: crc' = (crc >> 8) ^ T[(crc ^ byte) & 0xFF], T[x] the update of 0 by x
-CRC_TABLE = np.array([_crc_update(0, x) for x in range(256)], dtype=np.int64)
+CRC_TABLE = np.array([_crc_update(0, x) for x in range(256)], dtype=np.int32)
+
+
+def _crc_slices(count: int) -> npt.NDArray[np.int32]:
+    """Row k: the CRC, from 0, of byte x followed by k zero bytes (row 0 is `CRC_TABLE`)."""
+    rows = [CRC_TABLE]
+    for _ in range(count - 1):
+        rows.append((rows[-1] >> 8) ^ CRC_TABLE[rows[-1] & 0xFF])
+    return np.array(rows, dtype=np.int32)  # signed, as the CRC: no unsigned promotion; 8 KiB
+
+
+# eight bytes at a time ("slicing-by-8"): by linearity, the CRC after bytes b0…b7 is the XOR of
+# each byte's row for the bytes after it, the CRC's own two bytes folded into b0 and b1
+CRC_SLICES = _crc_slices(8)
 
 
 @njit
@@ -157,9 +170,18 @@ def _crc_byte(crc: Any, byte: Any) -> Any:
 
 @njit
 def x25crc(data: Any, start: Any, stop: Any, crc: Any = 0xFFFF) -> Any:
-    """CRC-16/MCRF4XX ("X.25" in MAVLink) of data[start:stop], continued from `crc`."""
-    for k in range(start, stop):
-        crc = _crc_byte(crc, np.int64(data[k]))
+    """CRC-16/MCRF4XX ("X.25" in MAVLink) of data[start:stop], continued from `crc`: four
+    independent lookups per eight bytes (`CRC_SLICES`) instead of a chain of eight, then byte by byte."""
+    t = CRC_SLICES
+    k = start
+    while k + 8 <= stop:
+        x = crc ^ (np.int64(data[k]) | (np.int64(data[k + 1]) << 8))
+        crc = (t[7, x & 0xFF] ^ t[6, x >> 8] ^ t[5, np.int64(data[k + 2])] ^ t[4, np.int64(data[k + 3])]
+               ^ t[3, np.int64(data[k + 4])] ^ t[2, np.int64(data[k + 5])] ^ t[1, np.int64(data[k + 6])]
+               ^ t[0, np.int64(data[k + 7])])  # fmt: skip
+        k += 8
+    for j in range(k, stop):
+        crc = _crc_byte(crc, np.int64(data[j]))
     return crc
 
 

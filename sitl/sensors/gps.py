@@ -252,6 +252,9 @@ class Gps(Sensor):
         # truths a sample will report (see `_next_reported`); None = every truth, whatever its spacing
         self._step_us = step_us if step_us and self.schedule.period_us else None
         self._next_push_us = -(2**62)  # the first truth is always kept
+        # before this sim time `update` has nothing to do (no sample due, no truth to keep) and
+        # returns None: a caller stepping at 250 Hz may skip the call (`SensorSuite.update_others`)
+        self.next_update_us = -(2**62)
         self._white_sigma = np.array([c.noise_xy_m, c.noise_xy_m, c.noise_z_m])
         # the solution's constants: satellites in view nominally, the course's speed floor, eph, epv
         self._nominal = (c.satellites, max(c.course_min_speed_mps, 1e-9), c.eph_m, c.epv_m)
@@ -351,6 +354,8 @@ class Gps(Sensor):
 
     def update(self, truth: Truth) -> Sample | None:
         time_us = truth.time_us
+        if time_us < self.next_update_us:
+            return None
         due = time_us >= self.schedule.next_us
         if due or time_us >= self._next_push_us:
             held = _push(
@@ -359,8 +364,12 @@ class Gps(Sensor):
             if held == len(self._times):
                 self._grow()
             self._next_push_us = self._next_reported(time_us)
-        if not due or not self.schedule.due(time_us):
-            return None
+        sample = self._solution(truth) if due and self.schedule.due(time_us) else None
+        self.next_update_us = min(self.schedule.next_us, self._next_push_us)
+        return sample
+
+    def _solution(self, truth: Truth) -> Sample:
+        """The sample due now, from the delay line's oldest truth (`_sample`)."""
         dt = 0.0 if self._last_sample_us is None else (truth.time_us - self._last_sample_us) * 1e-6
         self._last_sample_us = truth.time_us
         # the white noise is drawn at every sample, whatever the events (streams stay aligned); the

@@ -143,7 +143,9 @@ class SensorSuite:
 
     def update_others(self, truth: Truth) -> tuple[Any, Any, Any, Any]:
         """The GPS, rangefinder, optical-flow and airspeed samples due now (Readings' order)."""
-        gps = None if self.gps is None else self.gps.update(truth)
+        gps = self.gps
+        if gps is not None:
+            gps = None if truth.time_us < gps.next_update_us else gps.update(truth)
         optional = self._optional
         if optional is None:
             return gps, None, None, None

@@ -270,10 +270,16 @@ def test_signed_frames_are_pymavlinks(packer_class: type[wire.FramePacker]) -> N
 
 
 def test_crc_is_pymavlinks_x25() -> None:
+    """Every length and start around the four-byte slices, and a CRC continued from another."""
     rng = random.Random(5)
-    for n in (0, 1, 2, 7, 64, 300):
-        data = bytes(rng.randrange(256) for _ in range(n))
-        assert wire.x25crc(np.frombuffer(data, np.uint8), 0, n) == M.x25crc(data).crc
+    for n in (0, 1, 2, 3, 4, 5, 7, 8, 64, 300):
+        data = bytes(rng.randrange(256) for _ in range(n + 3))
+        array = np.frombuffer(data, np.uint8)
+        for start in range(4):
+            stop = min(start + n, len(data))
+            assert wire.x25crc(array, start, stop) == M.x25crc(data[start:stop]).crc
+        head = M.x25crc(data[:2]).crc
+        assert wire.x25crc(array, 2, len(data), head) == M.x25crc(data).crc
 
 
 # ---- HIL_ACTUATOR_CONTROLS in ---------------------------------------------------------------
