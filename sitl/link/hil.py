@@ -64,12 +64,12 @@ class HilEncoder:
         self._gps_frame = wire.HilGpsFrame()
         self._truth_frame = wire.HilStateQuaternionFrame()
         self._pair_buf = np.zeros(2 * 280, dtype=np.uint8)  # two MAVLink 2 frames at most
-        self._pair_bytes = memoryview(self._pair_buf)  # its frames copied out without an array slice
+        self._pair_bytes = self._pair_buf.data  # its frames copied out without an array slice
         self._truth_floats = np.zeros(3)  # rollspeed, pitchspeed, yawspeed
         self._truth_ints = np.zeros(11, dtype=np.int64)  # lat … zacc, in HIL_STATE_QUATERNION's order
         self._gps_fields = np.zeros(13, dtype=np.int64)  # HIL_GPS's values, `gps.wire_fields`' order
         self._gps_buf = np.zeros(280, dtype=np.uint8)  # one MAVLink 2 frame at most
-        self._gps_bytes = memoryview(self._gps_buf)
+        self._gps_bytes = self._gps_buf.data
         self._pair_rows: ArrayTable | None = None  # the pair packer's arrays, for the truth's arrays
 
     @property
