@@ -109,16 +109,20 @@ class HilEncoder:
     def absorb_arrays(self, samples: SampleArrays) -> None:
         """`absorb` of a compiled step's samples as the world's arrays hold them (no Readings built):
         kept by reference, read when the next frame is packed, before the world steps again."""
-        if samples.imu is not None:
-            self._imu = samples.imu
-            self._fields |= ACCEL | GYRO
-        if samples.mag is not None:
-            self._mag = samples.mag
-            self._fields |= MAG
-        if samples.baro is not None:
-            self._baro = samples.baro
-            self._fields |= BARO
-        self._absorb_others(samples.gps, samples.rangefinder, samples.optical_flow, samples.airspeed)
+        imu, baro, mag, gps, rangefinder, optical_flow, airspeed = samples
+        fields = self._fields
+        if imu is not None:
+            self._imu = imu
+            fields |= ACCEL | GYRO
+        if mag is not None:
+            self._mag = mag
+            fields |= MAG
+        if baro is not None:
+            self._baro = baro
+            fields |= BARO
+        self._fields = fields
+        if gps is not None or rangefinder is not None or optical_flow is not None or airspeed is not None:
+            self._absorb_others(gps, rangefinder, optical_flow, airspeed)
 
     def _absorb_others(
         self,

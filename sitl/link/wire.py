@@ -187,8 +187,19 @@ def x25crc(data: Any, start: Any, stop: Any, crc: Any = 0xFFFF) -> Any:
 
 @njit
 def _write(out: Any, p: Any, bits: Any, size: Any) -> None:
-    for j in range(size):
-        out[p + j] = (bits >> (8 * j)) & 0xFF
+    """The low `size` bytes of `bits` at out[p:], little-endian; unrolled per size (a loop of a
+    run-time length was a third of a frame's field writes)."""
+    out[p] = bits & 0xFF
+    if size >= 2:
+        out[p + 1] = (bits >> 8) & 0xFF
+        if size >= 4:
+            out[p + 2] = (bits >> 16) & 0xFF
+            out[p + 3] = (bits >> 24) & 0xFF
+            if size == 8:
+                out[p + 4] = (bits >> 32) & 0xFF
+                out[p + 5] = (bits >> 40) & 0xFF
+                out[p + 6] = (bits >> 48) & 0xFF
+                out[p + 7] = (bits >> 56) & 0xFF
 
 
 @njit

@@ -217,9 +217,10 @@ class Config:
         return float(np.sqrt(self.noise_z_m**2 + self.bias_z_m**2 + self.drift_z_m**2))
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Sample:
-    """One GPS solution of N vehicles (SI; `to_mavlink_fields` converts to HIL_GPS units)."""
+    """One GPS solution of N vehicles (SI; `to_mavlink_fields` converts to HIL_GPS units; treat
+    as read-only). Not frozen, as the other sensors' samples: a frozen one cost 2 µs more to build."""
 
     time_us: int  # sim time the solution is output
     measured_at_us: int  # sim time of the truth it describes (time_us − delay, on a step)
