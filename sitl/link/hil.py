@@ -232,7 +232,7 @@ class HilEncoder:
             rows = self._pair_rows = ArrayTable(
                 [self._pair_buf, self._truth_frame.layout.table, self._sensor_frame.layout.table, truth.attitude,
                  truth.body_rate, truth.position, truth.velocity, truth.specific_force, home.ecef, home.ned_from_ecef,
-                 truth.wind, self._imu, self._baro, self._mag, self._settings],
+                 truth.wind, self._imu, self._baro, self._mag, self._settings, self._truth_floats, self._truth_ints],
                 PAIR_LAYOUT,
             )  # fmt: skip
         arrays = rows.arrays  # the samples' arrays change rarely (a Python-route step), the wind with its model
@@ -254,11 +254,12 @@ class HilEncoder:
 
 # `_truth_and_sensor`'s arrays (`ArrayTable` rows): the frame buffer, the two frames' layouts, the
 # truth's attitude, body rate, position, velocity and specific force, home (ECEF, rotation), the
-# wind, the last IMU, baro and magnetometer samples' arrays, the constants (vehicle index, differential pressure)
+# wind, the last IMU, baro and magnetometer samples' arrays, the constants (vehicle index, differential
+# pressure), the truth's wire values (rates, then the integers: scratch, not allocated per call)
 PAIR_LAYOUT: tuple[tuple[type, int], ...] = (
     (np.uint8, 1), (np.int64, 2), (np.int64, 2), (np.float64, 2), (np.float64, 2), (np.float64, 2), (np.float64, 2),
     (np.float64, 2), (np.float64, 1), (np.float64, 2), (np.float64, 2), (np.float64, 3), (np.float64, 2),
-    (np.float64, 2), (np.float64, 1),
+    (np.float64, 2), (np.float64, 1), (np.float64, 1), (np.int64, 1),
 )  # fmt: skip
 
 
@@ -275,8 +276,7 @@ def _truth_and_sensor(rows, seq, system, component, truth_due, gravity, time_us,
     baro, mag = view(rows, 12, float64, 2), view(rows, 13, float64, 2)
     n = 0
     if truth_due:
-        floats = np.empty(3)
-        ints = np.empty(11, dtype=np.int64)
+        floats, ints = view(rows, 15, float64, 1), view(rows, 16, int64, 1)
         attitude = view(rows, 3, float64, 2)
         _truth_fields(i, attitude, view(rows, 4, float64, 2), view(rows, 5, float64, 2), view(rows, 6, float64, 2),
                       view(rows, 7, float64, 2), wind, view(rows, 8, float64, 1), view(rows, 9, float64, 2), gravity,
