@@ -79,16 +79,18 @@ class HilEncoder:
 
     @property
     def others_pending(self) -> bool:
-        """Whether a rangefinder or optical-flow sample waits (off by default: not on the fast path)."""
-        return self._range is not None or self._flow is not None
+        """Whether a GPS, rangefinder or optical-flow sample waits (`hil_gps`, `distance_sensor`,
+        `hil_optical_flow`): at the GPS's 10 Hz of the lockstep's 250 steps a second, or never."""
+        return self._gps is not None or self._range is not None or self._flow is not None
 
     @property
     def imu_pending(self) -> bool:
         """Whether an IMU sample waits to be sent (the lockstep cadence: one HIL_SENSOR per IMU sample)."""
         return bool(self._fields & ACCEL)
 
-    def absorb(self, readings: Readings) -> None:
-        """Take one step's readings (the Python route, or readings a filter changed)."""
+    def absorb(self, readings: Readings) -> bool:
+        """Take one step's readings (the Python route, or readings a filter changed); returns
+        `imu_pending`, the lockstep's cue to send."""
         i = self.i
         imu, mag, baro = readings.imu, readings.mag, readings.baro
         if imu and imu[0] is not None:
@@ -105,8 +107,9 @@ class HilEncoder:
             self._baro = self._own_baro
             self._fields |= BARO
         self._absorb_others(readings.gps, readings.rangefinder, readings.optical_flow, readings.airspeed)
+        return bool(self._fields & ACCEL)
 
-    def absorb_arrays(self, samples: SampleArrays) -> None:
+    def absorb_arrays(self, samples: SampleArrays) -> bool:
         """`absorb` of a compiled step's samples as the world's arrays hold them (no Readings built):
         kept by reference, read when the next frame is packed, before the world steps again."""
         imu, baro, mag, gps, rangefinder, optical_flow, airspeed = samples
@@ -123,6 +126,7 @@ class HilEncoder:
         self._fields = fields
         if gps is not None or rangefinder is not None or optical_flow is not None or airspeed is not None:
             self._absorb_others(gps, rangefinder, optical_flow, airspeed)
+        return bool(fields & ACCEL)
 
     def _absorb_others(
         self,

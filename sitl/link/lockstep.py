@@ -338,14 +338,11 @@ class VehicleServer:
             else:
                 world.advance(rotor_speeds=self._zero_speeds)  # disarmed: motors spin down
             stats.steps += 1
-            samples = world.sample_arrays
-            if samples is None:
-                hil.absorb(world.readings)
-            else:  # a compiled step: its arrays, no Readings built
-                hil.absorb_arrays(samples)
-            if hil.imu_pending:
+            samples = world.sample_arrays  # a compiled step's arrays (no Readings built), else None
+            imu_sampled = hil.absorb(world.readings) if samples is None else hil.absorb_arrays(samples)
+            if imu_sampled:
                 break
-        t = world.time_us
+        t = world.sim.time_us
         link = self.encoder.mav
         frames = []
         if t >= self._next_heartbeat_us:
@@ -356,11 +353,11 @@ class VehicleServer:
                 )
             )
             self._sent("HEARTBEAT", t)
-        gps = hil.hil_gps(link)
-        if gps is not None:
-            frames.append(gps)
-            self._sent("HIL_GPS", t)
-        if hil.others_pending:
+        if hil.others_pending:  # a GPS sample (10 Hz), a rangefinder or optical flow (when fitted)
+            gps = hil.hil_gps(link)
+            if gps is not None:
+                frames.append(gps)
+                self._sent("HIL_GPS", t)
             for msg in (hil.distance_sensor(t), hil.hil_optical_flow()):
                 if msg is not None:
                     frames.append(self._send(peer, msg, t))

@@ -195,12 +195,14 @@ class Schedule:
 
     def due(self, time_us: int) -> bool:
         """True (and advance) when `time_us` has reached the next sample time."""
-        if time_us < self.next_us:
+        next_us = self.next_us
+        if time_us < next_us:
             return False
-        period = self.period_us
-        while time_us >= self.next_us:
-            self._count += 1
-            self.next_us = self.next_us + period if period else self._start + round(self._count * 1e6 / self.rate_hz)
+        period, count = self.period_us, self._count
+        while time_us >= next_us:
+            count += 1
+            next_us = next_us + period if period else self._start + round(count * 1e6 / self.rate_hz)
+        self.next_us, self._count = next_us, count
         return True
 
 
