@@ -31,6 +31,9 @@ CommandFilter = Callable[["World", Any], Any]  # (world, actuators) -> actuators
 ReadingFilter = Callable[["World", Readings], Readings]  # (world, readings) -> what the autopilot gets
 
 
+NOTHING_ELSE = (None, None, None, None)  # `SensorSuite.update_others` when no other sensor sampled
+
+
 class SampleArrays(NamedTuple):
     """One compiled step's samples as their kernels wrote them, for a caller that packs arrays
     (the lockstep's HIL_SENSOR) without `Readings` being built: None where nothing was sampled.
@@ -274,6 +277,9 @@ class CompiledStep:
         # Readings were built on it (`handed`: its samples keep it, the next sample gets a new one)
         self.buffers = [self.imu.output(), self.baro.output(), self.mag.output()]
         self.handed = [False, False, False]
+        # the samples of a step that sampled nothing beyond the three, by the sampled bits, for the
+        # current buffers (the usual step: no tuple built); emptied when a buffer is replaced
+        self.plain: list[SampleArrays | None] = [None] * 8
         self.last: SampleArrays | None = None  # the last step's samples, `readings`' input
         self.last_us = 0  # the last step's time
 
@@ -314,11 +320,11 @@ class CompiledStep:
         if t >= imu.schedule.next_us and imu.schedule.due(t):
             due |= world_kernel.IMU
             if handed[0]:
-                buffers[0], handed[0] = imu.output(), False
+                buffers[0], handed[0], self.plain = imu.output(), False, [None] * 8
         if t >= baro.schedule.next_us and baro.schedule.due(t):
             due |= world_kernel.BARO
             if handed[1]:
-                buffers[1], handed[1] = baro.output(), False
+                buffers[1], handed[1], self.plain = baro.output(), False, [None] * 8
         mag_late = False  # a field lookup due: the sample after the step, at the new position
         if t >= mag.schedule.next_us and mag.schedule.due(t):
             if mag.field_current(t):
@@ -326,7 +332,7 @@ class CompiledStep:
             else:
                 mag_late = True
             if handed[2]:
-                buffers[2], handed[2] = mag.output(), False
+                buffers[2], handed[2], self.plain = mag.output(), False, [None] * 8
         imu_out, baro_out, mag_out = buffers  # a sensor not due is handed its array unwritten
         wind_array, rho = self.calm if wind is None and density is None else sim.environment_arrays(wind, density)
         args = (commands, wind_array, rho, imu_out, baro_out, mag_out, table.table, due, t * 1e-6)
@@ -339,14 +345,21 @@ class CompiledStep:
         truth = world.last_truth = world.truth()
         if mag_late:  # the lookup's new field reaches the table at the next step
             mag.measure(truth, mag_out)
+            due |= world_kernel.MAG
         self.last_us = t
-        sampled = (
-            imu_out if due & world_kernel.IMU else None,
-            baro_out if due & world_kernel.BARO else None,
-            mag_out if due & world_kernel.MAG or mag_late else None,
-            *self.suite.update_others(truth),
-        )
-        self.last = samples = tuple.__new__(SampleArrays, sampled)  # NamedTuple's own __new__ costs twice this
+        others = self.suite.update_others(truth)
+        samples = self.plain[due] if others == NOTHING_ELSE else None
+        if samples is None:
+            sampled = (
+                imu_out if due & world_kernel.IMU else None,
+                baro_out if due & world_kernel.BARO else None,
+                mag_out if due & world_kernel.MAG else None,
+                *others,
+            )
+            samples = tuple.__new__(SampleArrays, sampled)  # NamedTuple's own __new__ costs twice this
+            if others == NOTHING_ELSE:
+                self.plain[due] = samples
+        self.last = samples
         return samples
 
     def readings(self) -> Readings:

@@ -146,13 +146,15 @@ class VehicleServer:
         self._truth_interval = self.config.truth_interval_us
         wall0 = time.monotonic()
         sim0 = self.world.time_us
+        paced = self.config.speed is not None
         try:
             self._step_and_send(peer)
             while not stop.is_set():
                 if self.lockstep:
                     if not self._await_controls(peer, decoder, stop):
                         return
-                    wall0, sim0 = self._pace(wall0, sim0)
+                    if paced:
+                        wall0, sim0 = self._pace(wall0, sim0)
                 else:
                     wait, wall0, sim0 = self._boot_wait(wall0, sim0)
                     self._poll(peer, decoder, wait)
@@ -179,7 +181,7 @@ class VehicleServer:
         """Wait until wall time is at sim time / speed from the (wall0, sim0) base; returns the base,
         a new one when more than MAX_LAG_S behind (counted, told at the 1st, 10th, 100th, 1000th)."""
         speed = self.config.speed
-        if speed is None:
+        if speed is None:  # `serve` does not call it then
             return wall0, sim0
         due = wall0 + (self.world.time_us - sim0) * 1e-6 / speed
         delay = due - time.monotonic()
