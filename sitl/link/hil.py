@@ -80,7 +80,7 @@ class HilEncoder:
     @property
     def others_pending(self) -> bool:
         """Whether a GPS, rangefinder or optical-flow sample waits (`hil_gps`, `distance_sensor`,
-        `hil_optical_flow`): at the GPS's 10 Hz of the lockstep's 250 steps a second, or never."""
+        `hil_optical_flow`): one step in 25 by default (GPS 10 Hz), so the lockstep checks once."""
         return self._gps is not None or self._range is not None or self._flow is not None
 
     @property

@@ -170,7 +170,7 @@ def _crc_byte(crc: Any, byte: Any) -> Any:
 
 @njit
 def x25crc(data: Any, start: Any, stop: Any, crc: Any = 0xFFFF) -> Any:
-    """CRC-16/MCRF4XX ("X.25" in MAVLink) of data[start:stop], continued from `crc`: four
+    """CRC-16/MCRF4XX ("X.25" in MAVLink) of data[start:stop], continued from `crc`: eight
     independent lookups per eight bytes (`CRC_SLICES`) instead of a chain of eight, then byte by byte."""
     t = CRC_SLICES
     k = start
@@ -187,8 +187,8 @@ def x25crc(data: Any, start: Any, stop: Any, crc: Any = 0xFFFF) -> Any:
 
 @njit
 def _write(out: Any, p: Any, bits: Any, size: Any) -> None:
-    """The low `size` bytes of `bits` at out[p:], little-endian; unrolled per size (a loop of a
-    run-time length was a third of a frame's field writes)."""
+    """The low `size` bytes of `bits` at out[p:], little-endian; unrolled per size (the compiler
+    does not unroll a loop whose length is only known at run time)."""
     out[p] = bits & 0xFF
     if size >= 2:
         out[p + 1] = (bits >> 8) & 0xFF
