@@ -348,7 +348,8 @@ class CompiledStep:
             due |= world_kernel.MAG
         self.last_us = t
         others = self.suite.update_others(truth)
-        samples = self.plain[due] if others == NOTHING_ELSE else None
+        nothing_else = others == NOTHING_ELSE
+        samples = self.plain[due] if nothing_else else None
         if samples is None:
             sampled = (
                 imu_out if due & world_kernel.IMU else None,
@@ -357,7 +358,7 @@ class CompiledStep:
                 *others,
             )
             samples = tuple.__new__(SampleArrays, sampled)  # NamedTuple's own __new__ costs twice this
-            if others == NOTHING_ELSE:
+            if nothing_else:
                 self.plain[due] = samples
         self.last = samples
         return samples

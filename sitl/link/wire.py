@@ -718,17 +718,6 @@ def _check_frame(frame: Any, msg_id: Any, crc_extra: Any) -> tuple[Any, Any, Any
 def _get_bits(frame: Any, base: Any, mlen: Any, table: Any, s: Any) -> Any:
     """Slot s's bytes, little-endian; bytes past a truncated payload read as zero."""
     off, size = table[s + 1, 1], table[s + 1, 2]
-    if off + size <= mlen:  # the whole field is there (the usual case): unrolled per size, as `_write`
-        p = base + off
-        v = np.int64(frame[p])
-        if size >= 2:
-            v |= np.int64(frame[p + 1]) << 8
-            if size >= 4:
-                v |= (np.int64(frame[p + 2]) << 16) | (np.int64(frame[p + 3]) << 24)
-                if size == 8:
-                    v |= (np.int64(frame[p + 4]) << 32) | (np.int64(frame[p + 5]) << 40)
-                    v |= (np.int64(frame[p + 6]) << 48) | (np.int64(frame[p + 7]) << 56)
-        return v
     v = np.int64(0)
     for j in range(size - 1, -1, -1):
         k = off + j

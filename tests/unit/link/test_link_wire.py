@@ -270,9 +270,9 @@ def test_signed_frames_are_pymavlinks(packer_class: type[wire.FramePacker]) -> N
 
 
 def test_crc_is_pymavlinks_x25() -> None:
-    """Every length and start around the four-byte slices, and a CRC continued from another."""
+    """Every start and lengths around the eight-byte slices, and a CRC continued from another."""
     rng = random.Random(5)
-    for n in (0, 1, 2, 3, 4, 5, 7, 8, 64, 300):
+    for n in (0, 1, 2, 3, 7, 8, 9, 15, 16, 17, 64, 300):
         data = bytes(rng.randrange(256) for _ in range(n + 3))
         array = np.frombuffer(data, np.uint8)
         for start in range(4):
