@@ -183,16 +183,20 @@ def test_preempt_is_prompt_after_a_long_stall(caplog: pytest.LogCaptureFixture) 
         hung = rig.double(fleet, name="hung")
         hung.wait_sensors(100)
         hung.pause()
-        time.sleep(3.2)  # reports at 0.2, 0.6, 1.4, 3.0 s; the next would be at 6.2 s
+        time.sleep(6.4)  # reports at 0.2, 0.6, 1.4, 3.0, 6.2 s; the next would be at 12.6 s
+        first_session_records = len(caplog.records)
         t0 = time.monotonic()
         nxt = rig.double(fleet, name="next")
-        nxt.wait_sensors(50, timeout=10)
+        nxt.wait_sensors(50, timeout=15)
         waited = time.monotonic() - t0
-        # the old behaviour waited ≈ 3 s (until the report due at 6.2 s); a slow busy machine serves 50 steps in < 1 s
-        assert waited < 2.0, f"the new boot was served {waited:.2f} s after connecting"
+        # the old behaviour waited ≈ 6 s (until the report due at 12.6 s); a slow busy machine
+        # serves 50 steps in < 1 s (CI has shown single 0.75 s hiccups, hence the margin)
+        assert waited < 3.5, f"the new boot was served {waited:.2f} s after connecting"
         wait_for(lambda: fleet.servers[0].stats.sessions == 2, 2, "a second session")
         assert last_truth_alt(nxt) == pytest.approx(HOME_ALT_MM, abs=5)
-        # and the new session does not claim to have "resumed" the old one's stall
-        assert not [r for r in caplog.records if "resumed" in r.getMessage()]
+        # and the new session does not claim to have "resumed" the old one's stall (the first
+        # session may have stalled and resumed on its own on a slow machine: that one is true)
+        since = caplog.records[first_session_records:]
+        assert not [r for r in since if "resumed" in r.getMessage()]
     finally:
         rig.close()
