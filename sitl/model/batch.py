@@ -6,9 +6,8 @@ is independent of how the batch is split, so threading never changes a single bi
 
 from __future__ import annotations
 
-import functools
-import itertools
 import os
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -68,24 +67,58 @@ def run_batch(
 
 def over_rows(kernel: Callable[..., Any], n: int, *args: Any) -> list[Any]:
     """`kernel(*args, start, stop)` over the rows 0…n−1: one call below PARALLEL_THRESHOLD rows,
-    else one slice per CPU thread (the kernels release the GIL), the calling thread taking the
-    last slice itself rather than waiting idle for the pool. Every row's result is its own,
-    however the rows are split: the core's step and the sensors' kernels share this. Returns
-    each call's result, in row order."""
+    else every CPU thread, the calling one included, claims slices until none are left (`Claims`).
+    Every row's result is its own, however the rows are split: the core's step and the sensors'
+    kernels share this. Returns each call's result, in row order.
+
+    Slices are claimed, not dealt out: with one slice per thread the step took as long as its
+    slowest thread, and on a shared host one vCPU often runs ~1.5× slower than the other while
+    both are busy (measured on the project's 2-vCPU guest at N = 10,000: 6.3 ms against 9.9 ms
+    for the same 5,000 vehicles), besides the pool thread waking late."""
     if n < PARALLEL_THRESHOLD or _CPUS == 1:
         return [kernel(*args, 0, n)]
-    bounds = _slices(n)
+    claims = Claims(n, _CPUS)
     pool = _executor()
-    futures = [pool.submit(kernel, *args, a, b) for a, b in bounds[:-1]]
+    futures = [pool.submit(_drain, kernel, args, claims) for _ in range(_CPUS - 1)]
+    done: list[tuple[int, Any]] = []
     try:
-        last = kernel(*args, *bounds[-1])
+        done = _drain(kernel, args, claims)
     finally:
-        results = [f.result() for f in futures]
-    return [*results, last]
+        for f in futures:
+            if not f.cancel():  # a worker that has not woken yet has nothing left to do: no wait for it
+                done += f.result()
+    done.sort(key=lambda item: item[0])
+    return [result for _, result in done]
 
 
-@functools.cache
-def _slices(n: int) -> tuple[tuple[int, int], ...]:
-    """(start, stop) of each CPU thread's rows out of n: as even as whole rows allow."""
-    edges = np.linspace(0, n, _CPUS + 1).astype(int).tolist()
-    return tuple(itertools.pairwise(edges))
+class Claims:
+    """Guided self-scheduling of rows 0…n−1 among `threads`: each claim takes the larger of
+    `MIN_CLAIM` rows and 1/(2·threads) of the rows still unclaimed, so the first claims are large
+    (few calls) and the last small (a thread that finishes early waits at most one small claim)."""
+
+    def __init__(self, n: int, threads: int) -> None:
+        self.n = n
+        self.next = 0
+        self.divisor = 2 * threads
+        self.lock = threading.Lock()
+
+    def claim(self) -> tuple[int, int] | None:
+        """The next (start, stop), or None once every row is claimed."""
+        with self.lock:
+            start = self.next
+            if start >= self.n:
+                return None
+            stop = min(self.n, start + max(MIN_CLAIM, (self.n - start) // self.divisor))
+            self.next = stop
+            return start, stop
+
+
+MIN_CLAIM = 128  # rows: ~0.15 ms of a full world step, ~40× the Python cost of one more call
+
+
+def _drain(kernel: Callable[..., Any], args: tuple[Any, ...], claims: Claims) -> list[tuple[int, Any]]:
+    """Run `kernel` over claimed slices until none are left; (start, result) of each."""
+    done: list[tuple[int, Any]] = []
+    while (rows := claims.claim()) is not None:
+        done.append((rows[0], kernel(*args, *rows)))
+    return done

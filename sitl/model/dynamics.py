@@ -19,7 +19,7 @@ from sitl.model import layout as L
 from sitl.model import params as P
 from sitl.model.aero import body_drag, rotor_aero
 from sitl.model.battery import rotor_power, terminal_state
-from sitl.model.jit import njit
+from sitl.model.jit import njit, njit_inlined
 from sitl.model.rigid_body import angular_acceleration, quaternion_rate, rotate_body_to_ned, rotate_ned_to_body
 from sitl.model.rotor import motor_acceleration, speed_reference
 
@@ -37,7 +37,7 @@ def read_actuators(commands, kind, vp, rp, j, omega_ref):
             omega_ref[i] = min(max(commands[i], rp[j, i, P.SPEED_MIN]), rp[j, i, P.SPEED_MAX])
 
 
-@njit
+@njit_inlined
 def derivative(y, omega_ref, wind_n, wind_e, wind_d, density, vp, rp, j, out):
     """Stages 2–3: write ẏ into `out`; return (specific force FRD, battery V, battery A)."""
     n_rotors = omega_ref.shape[0]
