@@ -39,7 +39,11 @@ def read_actuators(commands, kind, vp, rp, j, omega_ref):
 
 @njit_inlined
 def derivative(y, omega_ref, wind_n, wind_e, wind_d, density, vp, rp, j, out):
-    """Stages 2–3: write ẏ into `out`; return (specific force FRD, battery V, battery A)."""
+    """Stages 2–3: write ẏ into `out`; return (specific force FRD, battery V, battery A).
+
+    Inlined into its three callers in the integrators: as a call it took ~50 arguments (each
+    array is passed as its fields), 5 times a vehicle-step; inlined the core step is ~7 % faster
+    at N = 10,000 (pinned A/B; the same bits)."""
     n_rotors = omega_ref.shape[0]
     qw, qx, qy, qz = y[L.ATTITUDE], y[L.ATTITUDE + 1], y[L.ATTITUDE + 2], y[L.ATTITUDE + 3]
     p, q, r = y[L.BODY_RATE], y[L.BODY_RATE + 1], y[L.BODY_RATE + 2]

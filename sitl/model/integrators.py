@@ -43,28 +43,25 @@ def _normalize_quaternion(y):
 
 @njit
 def _rk4(y, landed, omega_ref, wn, we, wd, rho, vp, rp, j, h, work):
-    """One RK4 physics step in place; returns whether the vehicle is held by the ground."""
-    k1, k2, k3, k4, mid = work[0], work[1], work[2], work[3], work[4]
+    """One RK4 physics step in place; returns whether the vehicle is held by the ground.
+
+    The four stages are one loop, so the (inlined) derivative is compiled once here, not four
+    times; k_s is evaluated at y + c_s h k_(s−1), c = (½, ½, 1)."""
+    mid = work[4]
     n = y.shape[0]
-    derivative(y, omega_ref, wn, we, wd, rho, vp, rp, j, k1)
-    held = landed and k1[L.VELOCITY + 2] >= 0.0  # lift off once the free acceleration points up
-    if held:
-        _hold_rigid(k1)
-    for m in range(n):
-        mid[m] = y[m] + 0.5 * h * k1[m]
-    derivative(mid, omega_ref, wn, we, wd, rho, vp, rp, j, k2)
-    if held:
-        _hold_rigid(k2)
-    for m in range(n):
-        mid[m] = y[m] + 0.5 * h * k2[m]
-    derivative(mid, omega_ref, wn, we, wd, rho, vp, rp, j, k3)
-    if held:
-        _hold_rigid(k3)
-    for m in range(n):
-        mid[m] = y[m] + h * k3[m]
-    derivative(mid, omega_ref, wn, we, wd, rho, vp, rp, j, k4)
-    if held:
-        _hold_rigid(k4)
+    held = False
+    for s in range(4):
+        k = work[s]
+        derivative(y if s == 0 else mid, omega_ref, wn, we, wd, rho, vp, rp, j, k)
+        if s == 0:
+            held = landed and k[L.VELOCITY + 2] >= 0.0  # lift off once the free acceleration points up
+        if held:
+            _hold_rigid(k)
+        if s < 3:
+            c = 1.0 if s == 2 else 0.5
+            for m in range(n):
+                mid[m] = y[m] + c * h * k[m]
+    k1, k2, k3, k4 = work[0], work[1], work[2], work[3]
     for m in range(n):
         y[m] += h / 6.0 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
     return held
