@@ -81,18 +81,42 @@ class MagneticField:
         wrapped = (lon + 180.0) % 360.0 - 180.0
         return round(lat / LATITUDE_CELL_DEG), round(wrapped / LONGITUDE_CELL_DEG), round(alt / ALTITUDE_CELL_M)
 
+    @staticmethod
+    def _cell_indices(lat: np.ndarray, lon: np.ndarray, alt: np.ndarray) -> np.ndarray:
+        """`_cell_index` of every point, (n, 3) int64: numpy's `%` and `round` are Python's
+        (floored modulo, round half to even), so a batch's cells are the single points' cells."""
+        if not (np.isfinite(lat).all() and np.isfinite(lon).all() and np.isfinite(alt).all()):
+            raise ValueError("magnetic field position must be finite")
+        if (np.abs(lat) > 90.0).any():
+            raise ValueError(f"latitude must be in [-90, 90], got {lat[np.abs(lat) > 90.0][0]}")
+        wrapped = (lon + 180.0) % 360.0 - 180.0
+        columns = (lat / LATITUDE_CELL_DEG, wrapped / LONGITUDE_CELL_DEG, alt / ALTITUDE_CELL_M)
+        return np.stack([np.round(c) for c in columns], axis=-1).astype(np.int64)
+
     def ned_gauss(self, lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike) -> np.ndarray:
         """Field (…, 3) in gauss (1 G = 1e5 nT), NED, at geodetic latitude/longitude (°) and
-        altitude (m MSL); inputs broadcast together. WMM components X (north), Y (east), Z (down)."""
-        if np.ndim(lat_deg) == 0 and np.ndim(lon_deg) == 0 and np.ndim(alt_m) == 0:
-            return np.array(self._cell(*self._cell_index(float(lat_deg), float(lon_deg), float(alt_m))))
+        altitude (m MSL); inputs broadcast together. WMM components X (north), Y (east), Z (down).
+        A batch is looked up once per distinct cell (10,000 vehicles near home: a few cells)."""
         lat = np.asarray(lat_deg, dtype=float)
         lon = np.asarray(lon_deg, dtype=float)
         alt = np.asarray(alt_m, dtype=float)
         shape = np.broadcast_shapes(lat.shape, lon.shape, alt.shape)
-        cells = zip(*(np.broadcast_to(x, shape).ravel().tolist() for x in (lat, lon, alt)), strict=True)
-        out = np.array([self._cell(*self._cell_index(*c)) for c in cells], dtype=float).reshape(-1, 3)
-        return out.reshape((*shape, 3))
+        if math.prod(shape) == 0:
+            return np.zeros((*shape, 3))
+        if math.prod(shape) == 1:  # one point, whatever its shape: no array machinery
+            point = self._cell(*self._cell_index(float(lat.flat[0]), float(lon.flat[0]), float(alt.flat[0])))
+            return np.array(point).reshape((*shape, 3))
+        flat = [np.broadcast_to(x, shape).ravel() for x in (lat, lon, alt)]
+        index = self._cell_indices(*flat)
+        # one int64 key a cell (latitude and longitude cells fit 18 and 19 bits, altitude ±2²⁵):
+        # a 1-d unique is ~20× faster than unique rows
+        low = index - [-90_000, -180_000, -(1 << 25)]
+        keys = (low[:, 0] << 45) | (low[:, 1] << 26) | low[:, 2]
+        if not (low[:, 2].min() >= 0 and low[:, 2].max() < 1 << 26):  # beyond ±335,000 km: rows, slower
+            keys = index
+        _, first, which = np.unique(keys, axis=0 if keys.ndim > 1 else None, return_index=True, return_inverse=True)
+        fields = np.array([self._cell(*cell) for cell in index[first].tolist()], dtype=float).reshape(-1, 3)
+        return fields[which.reshape(-1)].reshape((*shape, 3))
 
     def declination_inclination(
         self, lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike

@@ -170,6 +170,42 @@ def test_magnetic_field_grid_point_exact_and_batched() -> None:
     assert field.cache_info().misses == 3
 
 
+def test_magnetic_field_batch_is_each_point_alone() -> None:
+    """A batch is looked up per distinct cell: each point still gets its own cell's field, at the
+    rounding ties (half a cell, round half to even), across the antimeridian and at the poles."""
+    field = MagneticField()
+    rng = np.random.default_rng(11)
+    half = [0.5e-3 * k for k in range(-3, 4)]  # ties of the 1e-3° grid
+    lat = np.concatenate([47.0 + rng.uniform(-0.01, 0.01, 40), 47.0 + np.array(half), [90.0, -90.0, 0.0]])
+    lon = np.concatenate([8.5 + rng.uniform(-0.01, 0.01, 40), 8.5 + np.array(half), [179.9996, -180.0, 180.0]])
+    alt = np.concatenate([rng.uniform(-20, 600, 40), 5.0 * np.arange(-3, 4), [15.0, 25.0, 0.0]])
+    batch = field.ned_gauss(lat, lon, alt)
+    alone = MagneticField()
+    for k in range(lat.size):
+        assert np.array_equal(batch[k], alone.ned_gauss(float(lat[k]), float(lon[k]), float(alt[k]))), k
+    assert field.cache_info().misses == len({MagneticField._cell_index(*p) for p in zip(lat, lon, alt, strict=True)})
+    assert field.ned_gauss(lat.reshape(2, -1), lon.reshape(2, -1), alt.reshape(2, -1)).shape == (2, lat.size // 2, 3)
+    assert field.ned_gauss(np.array([lat[0]]), lon[0], alt[0]).shape == (1, 3)
+    assert field.ned_gauss(np.zeros(0), 0.0, 0.0).shape == (0, 3)
+    # altitudes beyond the packed cell key (±335,000 km) take the row-wise lookup: the same cells
+    far = field.ned_gauss(np.array([47.0, 47.0, -10.0]), np.array([8.5, 8.5, 20.0]), np.array([0.0, 4e8, -4e8]))
+    assert np.array_equal(far[1], alone.ned_gauss(47.0, 8.5, 4e8))
+    assert np.array_equal(far[2], alone.ned_gauss(-10.0, 20.0, -4e8))
+    assert np.array_equal(far[0], alone.ned_gauss(47.0, 8.5, 0.0))
+
+
+@pytest.mark.parametrize(
+    ("lat", "lon", "alt", "match"),
+    [(91.0, 0.0, 0.0, "latitude"), (0.0, float("nan"), 0.0, "finite"), (0.0, 0.0, float("inf"), "finite")],
+)
+def test_magnetic_field_rejects_bad_positions_alone_and_batched(lat: float, lon: float, alt: float, match: str) -> None:
+    field = MagneticField()
+    with pytest.raises(ValueError, match=match):
+        field.ned_gauss(lat, lon, alt)
+    with pytest.raises(ValueError, match=match):
+        field.ned_gauss(np.array([47.0, lat]), np.array([8.5, lon]), np.array([400.0, alt]))
+
+
 def test_magnetic_field_rejects_dates_outside_model() -> None:
     for year in (2024.5, 2030.5, float("nan")):
         with pytest.raises(ValueError, match="life span"):
