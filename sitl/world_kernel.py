@@ -3,8 +3,8 @@ magnetometer samples that are due, over N vehicles' arrays.
 
 `World.step` decides in Python what is due (the sensors' schedules, a magnetic-field refresh, the
 wind) and, for the usual world (one IMU without a vibration term, one barometer, one
-magnetometer), hands the arithmetic to `world_step` (`world_rows` once per CPU thread for a
-batch the core splits, so the pool is handed one task per step, not one per kernel); anything
+magnetometer), hands the arithmetic to `world_step` (`world_rows` once per claimed slice of a
+batch split over the CPU threads, so the pool is handed one task per step, not one per kernel); anything
 else takes the Python route, sensor by sensor. Both routes call the same
 row kernels in the same order, and each sensor draws only from its own streams, so they give the
 same bits (tests compare them).

@@ -38,10 +38,12 @@ BLOCK = 10
 
 @dataclass
 class DirectionStats:
+    taken: int = 0  # every datagram that reached the proxy (what the drop dice are thrown for)
     forwarded: int = 0
     dropped: int = 0
     delayed: int = 0
     overtaken: int = 0  # datagrams that left before an earlier one still held back
+    unreachable: int = 0  # kept, but the other side was not listening (yet): lost as on a real network
     dropped_ids: list[int] = field(default_factory=list)  # MAVLink message id of each dropped datagram
     sequence: list[int] = field(default_factory=list, repr=False)  # arrival numbers in the order sent
 
@@ -116,6 +118,7 @@ class LossyProxy:
             elif self.vehicle_address is not None:
                 self.vehicle_side.sendto(data, self.vehicle_address)
         except OSError:  # nobody listening (yet): lost, as on a real network
+            stats.unreachable += 1
             return
         stats.forwarded += 1
         stats.sequence.append(number)
@@ -134,6 +137,7 @@ class LossyProxy:
     def _take(self, direction: str, data: bytes) -> None:
         rng, stats = self.rng[direction], self.stats[direction]
         number = next(self._numbers[direction])
+        stats.taken += 1
         msgid = message_id(data)
         targeted = msgid in self.drop_first.get(direction, set())
         if targeted:

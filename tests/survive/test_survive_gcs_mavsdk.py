@@ -122,7 +122,7 @@ def test_mavsdk_over_10_percent_loss_and_reordering_downloads_params_uploads_and
             assert vehicle.error is None
         for direction in ("down", "up"):
             st = proxy.stats[direction]
-            total = st.forwarded + st.dropped
+            total = st.taken  # forwarded, dropped, unreachable or still held back at the end
             assert total > 30, (direction, st)
             # one drop in every block of 10 (at a seeded place, so a partial last block may hold none
             # yet) plus the targeted first mission item/request
