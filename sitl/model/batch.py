@@ -98,18 +98,18 @@ class Claims:
 
     def __init__(self, n: int, threads: int) -> None:
         self.n = n
-        self.next = 0
+        self.claimed = 0  # rows 0…claimed−1 are taken
         self.divisor = 2 * threads
         self.lock = threading.Lock()
 
     def claim(self) -> tuple[int, int] | None:
         """The next (start, stop), or None once every row is claimed."""
         with self.lock:
-            start = self.next
+            start = self.claimed
             if start >= self.n:
                 return None
             stop = min(self.n, start + max(MIN_CLAIM, (self.n - start) // self.divisor))
-            self.next = stop
+            self.claimed = stop
             return start, stop
 
 
