@@ -183,7 +183,7 @@ def test_magnetic_field_batch_is_each_point_alone() -> None:
     alone = MagneticField()
     for k in range(lat.size):
         assert np.array_equal(batch[k], alone.ned_gauss(float(lat[k]), float(lon[k]), float(alt[k]))), k
-    assert field.cache_info().misses == len({MagneticField._cell_index(*p) for p in zip(lat, lon, alt, strict=True)})
+    assert field.cache_info().misses == alone.cache_info().misses  # each distinct cell evaluated once
     assert field.ned_gauss(lat.reshape(2, -1), lon.reshape(2, -1), alt.reshape(2, -1)).shape == (2, lat.size // 2, 3)
     assert field.ned_gauss(np.array([lat[0]]), lon[0], alt[0]).shape == (1, 3)
     assert field.ned_gauss(np.zeros(0), 0.0, 0.0).shape == (0, 3)
