@@ -84,7 +84,9 @@ class MagneticField:
     @staticmethod
     def _cell_indices(lat: np.ndarray, lon: np.ndarray, alt: np.ndarray) -> np.ndarray:
         """`_cell_index` of every point, (n, 3) int64: numpy's `%` and `round` are Python's
-        (floored modulo, round half to even), so a batch's cells are the single points' cells."""
+        (floored modulo, round half to even), so a batch's cells are the single points' cells (a
+        test compares them). Two versions because one point through numpy costs ~80 µs against
+        ~6 µs, once a sim second for a single vehicle's magnetometer."""
         if not (np.isfinite(lat).all() and np.isfinite(lon).all() and np.isfinite(alt).all()):
             raise ValueError("magnetic field position must be finite")
         if (np.abs(lat) > 90.0).any():
@@ -101,9 +103,10 @@ class MagneticField:
         lon = np.asarray(lon_deg, dtype=float)
         alt = np.asarray(alt_m, dtype=float)
         shape = np.broadcast_shapes(lat.shape, lon.shape, alt.shape)
-        if math.prod(shape) == 0:
+        points = math.prod(shape)
+        if points == 0:
             return np.zeros((*shape, 3))
-        if math.prod(shape) == 1:  # one point, whatever its shape: no array machinery
+        if points == 1:  # one point, whatever its shape: no array machinery
             point = self._cell(*self._cell_index(float(lat.flat[0]), float(lon.flat[0]), float(alt.flat[0])))
             return np.array(point).reshape((*shape, 3))
         flat = [np.broadcast_to(x, shape).ravel() for x in (lat, lon, alt)]
